@@ -1,0 +1,133 @@
+"""Collision response for one particle against every collider of the scene.
+
+A collider kind that the scene lacks is passed as None and compiled out.
+Packed rows (see ``colliders.py``): plane ``[nx ny nz offset mu]``, sphere ``[cx cy cz r mu]``,
+capsule ``[ax ay az bx by bz r mu]``, box ``[cx cy cz hx hy hz mu]``; ``mu < 0`` means stick.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .._jit import njit, njit_parallel, prange
+
+
+@njit
+def _contact(px, py, pz, vx, vy, vz, nx, ny, nz, phi, mu):
+    """Project a particle at signed distance ``phi < 0`` onto the surface with outward normal n,
+    remove the inward normal velocity and apply Coulomb friction to the tangential part."""
+    px -= phi * nx
+    py -= phi * ny
+    pz -= phi * nz
+    vn = vx * nx + vy * ny + vz * nz
+    if vn < 0.0:
+        vx -= vn * nx
+        vy -= vn * ny
+        vz -= vn * nz
+        if mu < 0.0:
+            vx = 0.0
+            vy = 0.0
+            vz = 0.0
+        else:
+            vt = math.sqrt(vx * vx + vy * vy + vz * vz)
+            if vt > 0.0:
+                scale = 1.0 - mu * (-vn) / vt
+                if scale < 0.0:
+                    scale = 0.0
+                vx *= scale
+                vy *= scale
+                vz *= scale
+    return px, py, pz, vx, vy, vz
+
+
+@njit
+def _round(px, py, pz, vx, vy, vz, cx, cy, cz, r, mu):
+    """Sphere of radius r around (cx, cy, cz)."""
+    dx = px - cx
+    dy = py - cy
+    dz = pz - cz
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if d < r:
+        if d > 1e-12:
+            nx = dx / d
+            ny = dy / d
+            nz = dz / d
+        else:
+            nx = 0.0
+            ny = 0.0
+            nz = 1.0
+        return _contact(px, py, pz, vx, vy, vz, nx, ny, nz, d - r, mu)
+    return px, py, pz, vx, vy, vz
+
+
+@njit
+def collide_point(px, py, pz, vx, vy, vz, planes, spheres, capsules, boxes):
+    if planes is not None:
+        for c in range(planes.shape[0]):
+            nx = planes[c, 0]
+            ny = planes[c, 1]
+            nz = planes[c, 2]
+            phi = nx * px + ny * py + nz * pz - planes[c, 3]
+            if phi < 0.0:
+                px, py, pz, vx, vy, vz = _contact(px, py, pz, vx, vy, vz, nx, ny, nz, phi, planes[c, 4])
+    if spheres is not None:
+        for c in range(spheres.shape[0]):
+            px, py, pz, vx, vy, vz = _round(px, py, pz, vx, vy, vz, spheres[c, 0], spheres[c, 1],
+                                            spheres[c, 2], spheres[c, 3], spheres[c, 4])
+    if capsules is not None:
+        for c in range(capsules.shape[0]):
+            ax = capsules[c, 0]
+            ay = capsules[c, 1]
+            az = capsules[c, 2]
+            abx = capsules[c, 3] - ax
+            aby = capsules[c, 4] - ay
+            abz = capsules[c, 5] - az
+            ab2 = abx * abx + aby * aby + abz * abz
+            t = 0.0
+            if ab2 > 1e-24:
+                t = ((px - ax) * abx + (py - ay) * aby + (pz - az) * abz) / ab2
+                t = min(max(t, 0.0), 1.0)
+            px, py, pz, vx, vy, vz = _round(px, py, pz, vx, vy, vz, ax + t * abx, ay + t * aby,
+                                            az + t * abz, capsules[c, 6], capsules[c, 7])
+    if boxes is not None:
+        for c in range(boxes.shape[0]):
+            qx = px - boxes[c, 0]
+            qy = py - boxes[c, 1]
+            qz = pz - boxes[c, 2]
+            ex = boxes[c, 3] - abs(qx)
+            ey = boxes[c, 4] - abs(qy)
+            ez = boxes[c, 5] - abs(qz)
+            if ex > 0.0 and ey > 0.0 and ez > 0.0:
+                # Leave through the nearest face.
+                nx = 0.0
+                ny = 0.0
+                nz = 0.0
+                if ex <= ey and ex <= ez:
+                    nx = 1.0 if qx >= 0.0 else -1.0
+                    e = ex
+                elif ey <= ez:
+                    ny = 1.0 if qy >= 0.0 else -1.0
+                    e = ey
+                else:
+                    nz = 1.0 if qz >= 0.0 else -1.0
+                    e = ez
+                px, py, pz, vx, vy, vz = _contact(px, py, pz, vx, vy, vz, nx, ny, nz, -e, boxes[c, 6])
+    return px, py, pz, vx, vy, vz
+
+
+@njit_parallel
+def collide(x, v, inv_mass, planes, spheres, capsules, boxes):
+    """Resolve contacts of every free particle in place (kinematic particles are left alone).
+
+    Integrators that do not fuse collisions into their update call this after each substep.
+    """
+    for p in prange(x.shape[0]):
+        if inv_mass[p] > 0.0:
+            px, py, pz, vx, vy, vz = collide_point(x[p, 0], x[p, 1], x[p, 2], v[p, 0], v[p, 1], v[p, 2],
+                                                   planes, spheres, capsules, boxes)
+            x[p, 0] = px
+            x[p, 1] = py
+            x[p, 2] = pz
+            v[p, 0] = vx
+            v[p, 1] = vy
+            v[p, 2] = vz

@@ -1,0 +1,102 @@
+"""A scene: one cloth model plus the world it lives in.
+
+The scene declares which features exist. Anything left as ``None`` (drag, wind, tearing) or
+absent (no collider of a kind) is compiled out of the step: the kernels are specialised on
+``None`` arguments, so an absent feature costs no work and no branch per substep.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _validate as check
+from .colliders import pack_colliders
+from .model import ClothModel
+
+
+@dataclass(frozen=True)
+class Wind:
+    """Uniform wind as a force density (N/m²) on the cloth's area, optionally gusty.
+
+    Gusts are an Ornstein–Uhlenbeck process around ``force_density`` with standard deviation
+    ``gust_std`` (N/m²) and correlation time ``gust_tau`` (s). The host samples it once per
+    control step from a seeded ``numpy.random.Generator``; kernels never draw random numbers.
+    """
+
+    force_density: tuple = (0.0, 0.5, 0.0)
+    gust_std: float = 0.0
+    gust_tau: float = 0.5
+
+    def __post_init__(self) -> None:
+        check.vector("force_density", self.force_density)
+        check.non_negative("gust_std", self.gust_std)
+        check.positive("gust_tau", self.gust_tau)
+
+
+@dataclass(frozen=True)
+class Tearing:
+    """Remove a spring when its force exceeds ``max_force`` (N) or its strain
+    ``(|d| - L0)/L0`` exceeds ``max_strain``. Either may be ``None`` (that test is left out)."""
+
+    max_force: float | None = 2.0
+    max_strain: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.max_force is None and self.max_strain is None:
+            raise ValueError("Tearing needs max_force or max_strain; use tearing=None for no tearing")
+        if self.max_force is not None:
+            check.positive("max_force", self.max_force, allow_inf=True)
+        if self.max_strain is not None:
+            check.positive("max_strain", self.max_strain, allow_inf=True)
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """Cloth model, gravity (m/s²), medium drag rate (1/s), wind, colliders and tearing.
+
+    ``drag`` is the medium viscosity as a force ``-drag · m · v``: a rate in 1/s that means the
+    same at every dt. The report's per-step factor α (``v ← α v + dt a``) corresponds to
+    ``drag = -ln(α) / dt`` for the dt it was tuned at.
+    """
+
+    model: ClothModel
+    gravity: tuple = (0.0, 0.0, -9.81)
+    drag: float | None = 0.1
+    wind: Wind | None = None
+    colliders: tuple = ()
+    tearing: Tearing | None = None
+    packed: dict = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.model, ClothModel):
+            raise ValueError(f"model must be a ClothModel, got {type(self.model).__name__}")
+        g = check.vector("gravity", self.gravity)
+        if self.drag is not None:
+            check.non_negative("drag", self.drag)
+        if self.wind is not None and not isinstance(self.wind, Wind):
+            raise ValueError(f"wind must be a Wind or None, got {self.wind!r}")
+        if self.tearing is not None and not isinstance(self.tearing, Tearing):
+            raise ValueError(f"tearing must be a Tearing or None, got {self.tearing!r}")
+        object.__setattr__(self, "colliders", tuple(self.colliders))
+        packed = pack_colliders(self.colliders)
+        packed["gravity"] = g
+        object.__setattr__(self, "packed", packed)
+
+    @property
+    def features(self) -> dict[str, bool]:
+        """Which optional stages this scene compiles in."""
+        m = self.model
+        p = self.packed
+        return {
+            "shear": bool(np.any(m.family == 1)),
+            "bending": bool(np.any(m.family == 2)),
+            "tearing": self.tearing is not None,
+            "wind": self.wind is not None,
+            "drag": self.drag is not None,
+            "planes": p["planes"] is not None,
+            "spheres": p["spheres"] is not None,
+            "capsules": p["capsules"] is not None,
+            "boxes": p["boxes"] is not None,
+        }
