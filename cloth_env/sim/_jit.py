@@ -8,6 +8,9 @@ take every parameter as an argument.
 from __future__ import annotations
 
 import numba
+from numba.core.compiler import CompilerBase, DefaultPassBuilder
+from numba.core.compiler_machinery import AnalysisPass, register_pass
+from numba.core.typed_passes import IRLegalization
 
 # fastmath stays off: the kernels are checked against NumPy references to 1e-12 and must not
 # reassociate sums; vectorisation comes from prange's no-alias information instead.
@@ -20,3 +23,32 @@ njit_parallel = numba.njit(parallel=True, **_FLAGS)
 """Kernel whose outer loop is a ``prange``: parallel over threads and marked no-alias."""
 
 prange = numba.prange
+
+
+
+@register_pass(mutates_CFG=False, analysis_only=True)
+class _MarkNoAlias(AnalysisPass):
+    """Mark every pointer argument ``noalias``, as Numba does for the gufunc of a ``prange``."""
+
+    _name = "cloth_env_mark_noalias"
+
+    def __init__(self):
+        AnalysisPass.__init__(self)
+
+    def run_pass(self, state):
+        state.flags.noalias = True
+        return False
+
+
+class _NoAliasCompiler(CompilerBase):
+    def define_pipelines(self):
+        pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
+        pm.add_pass_after(_MarkNoAlias, IRLegalization)
+        pm.finalize()
+        return [pm]
+
+
+njit_noalias = numba.njit(pipeline_class=_NoAliasCompiler, **_FLAGS)
+"""Serial kernel whose array arguments never overlap: LLVM may then vectorise its loops without
+a ``prange`` region (≈1 µs per region, ≈10 µs with 2 busy threads). Callers must pass distinct,
+non-overlapping arrays; the kernels that use it only receive buffers the solver allocated."""

@@ -38,10 +38,19 @@ class Wind:
 @dataclass(frozen=True)
 class Tearing:
     """Remove a spring when its force exceeds ``max_force`` (N) or its strain
-    ``(|d| - L0)/L0`` exceeds ``max_strain``. Either may be ``None`` (that test is left out)."""
+    ``(|d| - L0)/L0`` exceeds ``max_strain``. Either may be ``None`` (that test is left out).
 
-    max_force: float | None = 2.0
-    max_strain: float | None = None
+    The default tears a spring stretched to twice its rest length. Strain, not force, is the
+    default criterion because it keeps its meaning across resolutions: for a given membrane
+    tension a spring's force scales with the grid spacing h, so a force threshold tuned at 16×16
+    tears at half the tension at 32×32. Measured on the default cloth (16×16 and 32×32, hanging
+    from its top corners; ``python -m cloth_env.bench.tearing``): largest strain 0.16 / 0.31 at
+    rest, at most 0.64 / 0.74 while dragging the handle at 0.2 m/s; a 3 m/s vertical yank or
+    pulling the handle 0.3 m beyond the cloth's width tears it.
+    """
+
+    max_force: float | None = None
+    max_strain: float | None = 1.0
 
     def __post_init__(self) -> None:
         if self.max_force is None and self.max_strain is None:

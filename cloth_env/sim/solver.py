@@ -16,6 +16,8 @@ import numpy as np
 
 from . import _validate as check
 from ._kernels.integrate import run_semi_implicit
+from ._kernels.grid import GridLayout
+from ._kernels import integrators as _alt
 from .scene import Scene
 from .state import ClothState
 
@@ -43,6 +45,11 @@ def _symplectic_euler_limit(omega: float, c: float) -> float:
 
 INTEGRATORS: dict[str, IntegratorSpec] = {
     "semi_implicit": IntegratorSpec(run_semi_implicit, True, 1, _symplectic_euler_limit),
+    "explicit_euler": IntegratorSpec(_alt.run_explicit_euler, True, 1, _alt.explicit_euler_limit),
+    "verlet": IntegratorSpec(_alt.run_verlet, True, 2, _alt.verlet_limit),
+    "rk4": IntegratorSpec(_alt.run_rk4, True, 4, _alt.rk4_limit),
+    "implicit_euler": IntegratorSpec(_alt.run_implicit_euler, False, 1, _alt.unconditional),
+    "xpbd": IntegratorSpec(_alt.run_xpbd, False, 1, _alt.unconditional),
 }
 
 
@@ -96,6 +103,10 @@ class Solver:
         self.on_nonfinite = on_nonfinite
 
         self.h_max = self.spec.stability(model.omega_max(), self.damping_rate())
+        if self.spec.explicit and not self.h_max > 0.0 and not (allow_unstable and substeps is not None):
+            raise ValueError(f"{integrator} is unstable at every step size for this scene (no damping: "
+                             "its stability bound is 0); add spring damping or drag, or choose "
+                             "another integrator")
         if substeps is None:
             substeps = max(1, math.ceil(self.dt / (self.safety * self.h_max))) if self.spec.explicit else 1
         self.substeps = check.integer("substeps", substeps, 1, 10_000_000)
@@ -142,6 +153,8 @@ class Solver:
         if sc.wind is not None:
             self._wind_per_mass = np.repeat(np.asarray(sc.wind.force_density, float)[None] / density, b, 0)
         self._density = density
+        # Grid cloths take the stencil layout of the semi-implicit driver: same physics, vectorised.
+        self._grid = GridLayout.build(m, self.batch) if self.spec.driver is run_semi_implicit else None
 
     # -- public API ----------------------------------------------------------------------------
     def make_state(self) -> ClothState:
@@ -182,10 +195,14 @@ class Solver:
             v[self._handle] = hv
         torn_before = st.alive.reshape(b, -1).sum(axis=1) if self._tears else None
         planes, spheres, capsules, boxes = self._colliders
-        self.spec.driver(self.substeps, self.h, x, v, alive, self._si, self._sj, self._rest, self._k,
-                         self._nu, self._fs, self._inc, self._inc_sign, self._mass, self._inv_mass,
-                         self._gravity, self._drag, wind, self.model.n_particles, planes, spheres,
-                         capsules, boxes, self._max_force, self._max_strain)
+        if self._grid is not None:
+            self._grid.run(self.substeps, self.h, x, v, alive, self._gravity, self._drag, wind, planes,
+                           spheres, capsules, boxes, self._max_force, self._max_strain)
+        else:
+            self.spec.driver(self.substeps, self.h, x, v, alive, self._si, self._sj, self._rest, self._k,
+                             self._nu, self._fs, self._inc, self._inc_sign, self._mass, self._inv_mass,
+                             self._gravity, self._drag, wind, self.model.n_particles, planes, spheres,
+                             capsules, boxes, self._max_force, self._max_strain)
         st.t += self.dt
         if self._tears:
             torn = np.rint(torn_before - st.alive.reshape(b, -1).sum(axis=1)).astype(np.int64)

@@ -1,0 +1,296 @@
+"""Shared helpers of the training scripts: hyperparameter files, env construction, runs on disk.
+
+The hyperparameter file follows rl-baselines3-zoo's format (one top-level key per env id; ``n_envs``,
+``n_timesteps``, ``policy``, ``normalize`` and ``policy_kwargs`` are read by the script, every other key
+goes to the PPO constructor; ``lin_<x>`` is a linear schedule from ``x`` to 0), so the same file also
+works with ``python -m rl_zoo3.train --algo ppo --env ClothDrag-v0 --gym-packages cloth_env -conf ...``.
+"""
+
+from __future__ import annotations
+
+import ast
+import glob
+import json
+import os
+import re
+from pathlib import Path
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+import cloth_env  # noqa: F401  (registers ClothDrag-v0, also inside spawned vec-env workers)
+
+AGENTS_DIR = Path(__file__).resolve().parent
+DEFAULT_HYPERPARAMS = AGENTS_DIR / "hyperparams" / "ppo.yml"
+DEFAULT_ENV_ID = "ClothDrag-v0"
+
+# Files of a run directory (written by train_ppo, read by evaluate / enjoy / plot_curves).
+MODEL_FILE = "model.zip"
+BEST_MODEL_FILE = "best_model.zip"
+VECNORM_FILE = "vecnormalize.pkl"
+ARGS_FILE = "args.json"
+CONFIG_FILE = "config.yml"
+EVAL_LOG_FILE = "evaluations.npz"
+STATS_FILE = "train_stats.json"
+
+# Info keys of the cloth task that are logged per episode (Monitor, EvalCallback, evaluate.py).
+CLOTH_INFO_KEYS = ("drape_score", "is_success", "torn_total")
+
+# Keys of a zoo hyperparameter entry consumed by the script; everything else is a PPO argument.
+_SCRIPT_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "normalize_kwargs", "policy_kwargs")
+_UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "frame_stack", "callback", "vec_env_wrapper")
+_SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
+
+
+# -- hyperparameters -------------------------------------------------------------------------------
+def load_hyperparams(env_id: str, path: str | os.PathLike = DEFAULT_HYPERPARAMS) -> dict[str, Any]:
+    """The raw entry for ``env_id`` (``"pkg:Env-v0"`` is looked up as ``Env-v0``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"hyperparameter file {str(path)!r} does not exist")
+    with open(path) as f:
+        table = yaml.safe_load(f) or {}
+    key = env_id.split(":")[-1]
+    if key not in table:
+        raise ValueError(f"env id {key!r} has no entry in {path}; entries: {sorted(table)}")
+    entry = dict(table[key])
+    bad = [k for k in _UNSUPPORTED_ZOO_KEYS if k in entry]
+    if bad:
+        raise ValueError(f"{path}:{key}: zoo keys {bad} are not supported by agents/train_ppo.py")
+    return entry
+
+
+def _linear(initial: float) -> Callable[[float], float]:
+    return lambda progress_remaining: progress_remaining * initial
+
+
+def _schedule(key: str, value: Any) -> Any:
+    if isinstance(value, str):
+        kind, _, initial = value.partition("_")
+        if kind != "lin":
+            raise ValueError(f"{key}: schedule must be a number or 'lin_<value>', got {value!r}")
+        return _linear(float(initial))
+    return float(value)
+
+
+def _policy_kwargs(value: Any) -> dict[str, Any]:
+    # The zoo writes policy_kwargs as a Python expression, e.g. "dict(net_arch=[64, 64], activation_fn=nn.Tanh)".
+    if value is None:
+        return {}
+    if isinstance(value, dict):
+        return dict(value)
+    import torch.nn as nn
+
+    try:
+        out = eval(value, {"__builtins__": {}}, {"dict": dict, "nn": nn})  # repo config, names restricted
+    except Exception as e:
+        raise ValueError(f"policy_kwargs {value!r} is not a valid expression: {e}") from None
+    if not isinstance(out, dict):
+        raise ValueError(f"policy_kwargs must evaluate to a dict, got {type(out).__name__}")
+    return out
+
+
+def _normalize_kwargs(value: Any) -> dict[str, Any] | None:
+    if value in (None, False):
+        return None
+    if value is True:
+        return {}
+    if isinstance(value, str):
+        value = ast.literal_eval(value)
+    if not isinstance(value, dict):
+        raise ValueError(f"normalize must be true/false or a dict, got {value!r}")
+    return dict(value)
+
+
+def split_hyperparams(entry: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(script settings, PPO keyword arguments)`` from a zoo entry, with schedules resolved."""
+    entry = dict(entry)
+    norm = _normalize_kwargs(entry.pop("normalize", False))
+    if norm is not None:
+        norm.update(entry.pop("normalize_kwargs", None) or {})
+    script = {
+        "n_envs": int(entry.pop("n_envs", 1)),
+        "n_timesteps": int(float(entry.pop("n_timesteps", 100_000))),
+        "policy": entry.pop("policy", "MlpPolicy"),
+        "normalize": norm,
+    }
+    entry.pop("normalize_kwargs", None)
+    ppo = dict(entry)
+    ppo["policy_kwargs"] = _policy_kwargs(ppo.pop("policy_kwargs", None))
+    for k in _SCHEDULE_KEYS:
+        if k in ppo and ppo[k] is not None:
+            ppo[k] = _schedule(k, ppo[k])
+    return script, ppo
+
+
+# -- command-line values ---------------------------------------------------------------------------
+def _scalar(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def parse_kwargs(items: list[str] | str | None, name: str = "--env-kwargs") -> dict[str, Any]:
+    """A JSON object (``'{"rows": 6}'``) or ``key=value`` pairs (values parsed as JSON when they can be)."""
+    if not items:
+        return {}
+    if isinstance(items, str):
+        items = [items]
+    text = " ".join(items).strip()
+    if text.startswith("{"):
+        try:
+            out = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{name}: invalid JSON object ({e})") from None
+        if not isinstance(out, dict):
+            raise ValueError(f"{name}: expected a JSON object")
+        return out
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"{name}: expected key=value or a JSON object, got {item!r}")
+        out[key] = _scalar(value)
+    return out
+
+
+# -- environments ----------------------------------------------------------------------------------
+def is_cloth_env(env_id: str) -> bool:
+    try:
+        entry = gym.spec(env_id).entry_point
+    except gym.error.Error:
+        return False
+    return isinstance(entry, str) and entry.startswith("cloth_env")
+
+
+def monitor_info_keys(env_id: str) -> tuple[str, ...]:
+    return CLOTH_INFO_KEYS if is_cloth_env(env_id) else ()
+
+
+def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, *, monitor_file: str | None = None,
+             render_mode: str | None = None) -> gym.Env:
+    """One env wrapped in SB3's ``Monitor`` (episode return/length and the task's info keys)."""
+    from stable_baselines3.common.monitor import Monitor
+
+    kwargs = dict(env_kwargs or {})
+    if render_mode is not None:
+        kwargs["render_mode"] = render_mode
+    env = gym.make(env_id, **kwargs)
+    return Monitor(env, filename=monitor_file, info_keywords=monitor_info_keys(env_id))
+
+
+class EnvFactory:
+    """Picklable thunk for vec-env workers (``spawn``/``forkserver`` re-import this module)."""
+
+    def __init__(self, env_id: str, env_kwargs: dict[str, Any], monitor_file: str | None = None):
+        self.env_id, self.env_kwargs, self.monitor_file = env_id, dict(env_kwargs), monitor_file
+
+    def __call__(self) -> gym.Env:
+        return make_env(self.env_id, self.env_kwargs, monitor_file=self.monitor_file)
+
+
+def _subproc(factories):
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    return SubprocVecEnv(factories)
+
+
+def _dummy(factories):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    return DummyVecEnv(factories)
+
+
+# name → builder(list of EnvFactory) → VecEnv. A new backend (e.g. "native") is one more entry.
+VEC_BACKENDS: dict[str, Callable] = {"subproc": _subproc, "dummy": _dummy}
+
+
+def make_vec_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any] | None = None, *,
+                 vec: str = "subproc", monitor_dir: str | os.PathLike | None = None):
+    """``n_envs`` copies of ``env_id`` in the ``vec`` backend (one env always uses ``dummy``)."""
+    if vec not in VEC_BACKENDS:
+        raise ValueError(f"vec must be one of {sorted(VEC_BACKENDS)}, got {vec!r}")
+    if not isinstance(n_envs, int) or n_envs < 1:
+        raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+    files = [None] * n_envs
+    if monitor_dir is not None:
+        os.makedirs(monitor_dir, exist_ok=True)
+        files = [os.path.join(str(monitor_dir), str(i)) for i in range(n_envs)]
+    factories = [EnvFactory(env_id, env_kwargs or {}, f) for f in files]
+    builder = VEC_BACKENDS["dummy"] if n_envs == 1 and vec == "subproc" else VEC_BACKENDS[vec]
+    return builder(factories)
+
+
+# -- runs on disk ----------------------------------------------------------------------------------
+def resolve_run(path: str | os.PathLike) -> Path:
+    """The run directory of ``path`` (a run directory, or a model ``.zip`` inside one)."""
+    p = Path(path)
+    if p.is_file() and p.suffix == ".zip":
+        p = p.parent.parent if p.parent.name == "checkpoints" else p.parent
+    if not (p / ARGS_FILE).is_file():
+        raise ValueError(f"{str(path)!r} is not a run directory of agents/train_ppo.py (no {ARGS_FILE})")
+    return p
+
+
+def read_run_args(run: Path) -> dict[str, Any]:
+    with open(run / ARGS_FILE) as f:
+        return json.load(f)
+
+
+def _steps_of(path: str) -> int:
+    m = re.search(r"_(\d+)_steps", os.path.basename(path))
+    return int(m.group(1)) if m else -1
+
+
+def latest_checkpoint(run: Path) -> Path | None:
+    zips = glob.glob(str(run / "checkpoints" / "rl_model_*_steps.zip"))
+    return Path(max(zips, key=_steps_of)) if zips else None
+
+
+def model_and_stats(path: str | os.PathLike, which: str = "final") -> tuple[Path, Path | None]:
+    """``(model.zip, VecNormalize pickle or None)`` of a run.
+
+    ``path`` is a run directory (``which`` = ``"final"``, ``"best"`` or ``"latest"`` checkpoint; a run
+    without a final model falls back to its latest checkpoint) or a model ``.zip`` file.
+    """
+    p = Path(path)
+    if p.is_file() and p.suffix == ".zip":
+        model = p
+    else:
+        run = resolve_run(p)
+        choices = {"final": run / MODEL_FILE, "best": run / BEST_MODEL_FILE}
+        if which not in (*choices, "latest"):
+            raise ValueError(f"which must be 'final', 'best' or 'latest', got {which!r}")
+        model = choices.get(which)
+        if model is None or not model.is_file():
+            model = latest_checkpoint(run)
+        if model is None or not model.is_file():
+            raise ValueError(f"run {str(run)!r} has no {which} model and no checkpoint")
+    if model.parent.name == "checkpoints":
+        stats = model.parent / model.name.replace("rl_model_", "rl_model_vecnormalize_").replace(".zip", ".pkl")
+    else:
+        stats = model.parent / VECNORM_FILE
+    return model, (stats if stats.is_file() else None)
+
+
+def load_obs_normalizer(stats: Path | None, env_id: str, env_kwargs: dict[str, Any]):
+    """Frozen ``VecNormalize`` (observation statistics only used, no updates) or ``None``."""
+    if stats is None:
+        return None
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    venv = DummyVecEnv([EnvFactory(env_id, env_kwargs)])
+    norm = VecNormalize.load(str(stats), venv)
+    norm.training = False
+    norm.norm_reward = False
+    return norm
+
+
+def summarize(values) -> tuple[float, float]:
+    a = np.asarray(values, dtype=float)
+    if a.size == 0:
+        raise ValueError("summarize needs at least one value")
+    return float(a.mean()), float(a.std())

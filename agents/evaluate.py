@@ -1,0 +1,201 @@
+"""Evaluate trained PPO runs next to the random and scripted baselines.
+
+Loads each run's model and its VecNormalize statistics (frozen), plays N episodes with seeds
+``seed, seed+1, ...`` (the same seeds for every policy), and prints a table of mean ± std return,
+final drape score, success rate and tear rate (share of episodes in which at least one spring tore).
+With several runs (e.g. 3 training seeds) a last row gives mean ± std over the runs' means.
+
+Examples::
+
+    python -m agents.evaluate runs/quickstart
+    python -m agents.evaluate runs/ppo_s0 runs/ppo_s1 runs/ppo_s2 --episodes 20 --markdown docs/ppo_results.md
+"""
+
+from __future__ import annotations
+
+if __package__ in (None, ""):  # `python agents/evaluate.py`: make `agents` importable
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+
+from agents import common
+
+Policy = Callable[[np.ndarray], np.ndarray]
+METRICS = ("return", "drape_score", "is_success", "torn")
+
+
+def ppo_policy(model_path: Path, stats: Path | None, env_id: str, env_kwargs: dict[str, Any],
+               deterministic: bool = True) -> Policy:
+    """``obs → action`` of a saved PPO model, normalising observations with the run's frozen stats."""
+    from stable_baselines3 import PPO
+
+    model = PPO.load(str(model_path), device="cpu")
+    norm = common.load_obs_normalizer(stats, env_id, env_kwargs)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        if norm is not None:
+            obs = norm.normalize_obs(obs)
+        return model.predict(obs, deterministic=deterministic)[0]
+
+    return act
+
+
+def run_episodes(env: gym.Env, make_policy: Callable[[gym.Env, int], Policy], seeds: list[int]) -> list[dict]:
+    """One dict per episode: return, length and the final step's task info (drape score, success, tears)."""
+    episodes = []
+    for seed in seeds:
+        obs, info = env.reset(seed=seed)
+        policy = make_policy(env, seed)
+        total, length, done = 0.0, 0, False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(policy(obs))
+            total += float(reward)
+            length += 1
+            done = terminated or truncated
+        ep = {"seed": seed, "return": total, "length": length}
+        if "drape_score" in info:
+            ep["drape_score"] = float(info["drape_score"])
+        if "is_success" in info:
+            ep["is_success"] = float(bool(info["is_success"]))
+        if "torn_total" in info:
+            ep["torn"] = float(info["torn_total"] > 0)
+            ep["torn_total"] = int(info["torn_total"])
+        episodes.append(ep)
+    return episodes
+
+
+def summarize_episodes(episodes: list[dict]) -> dict[str, Any]:
+    out: dict[str, Any] = {"episodes": len(episodes)}
+    for k in METRICS:
+        if all(k in ep for ep in episodes):
+            out[k] = common.summarize([ep[k] for ep in episodes])
+    return out
+
+
+def summarize_runs(summaries: list[dict]) -> dict[str, Any]:
+    """Mean ± std over runs of each run's mean (the spread between training seeds)."""
+    out: dict[str, Any] = {"episodes": sum(s["episodes"] for s in summaries), "runs": len(summaries)}
+    for k in METRICS:
+        if all(k in s for s in summaries):
+            out[k] = common.summarize([s[k][0] for s in summaries])
+    return out
+
+
+def baseline_policies(names: list[str]) -> dict[str, Callable[[gym.Env, int], Policy]]:
+    """``name → make_policy(env, seed)`` for the baselines of ``agents/baselines.py``."""
+    out = {}
+    if names:
+        from agents import baselines
+    for name in names:
+        if name == "random":
+            out[name] = lambda env, seed: baselines.RandomPolicy(env.action_space, seed=seed)
+        elif name == "scripted":
+            out[name] = lambda env, seed: baselines.ScriptedPolicy(env.unwrapped)
+        else:
+            raise ValueError(f"unknown baseline {name!r}; choose from random, scripted")
+    return out
+
+
+def _cell(summary: dict, key: str, percent: bool = False) -> str:
+    if key not in summary:
+        return "–"
+    m, s = summary[key]
+    return f"{100 * m:.0f} ± {100 * s:.0f} %" if percent else f"{m:.3f} ± {s:.3f}"
+
+
+def format_table(rows: list[tuple[str, dict]]) -> str:
+    header = "| policy | episodes | return | drape score | success rate | tear rate |"
+    lines = [header, "|---|---|---|---|---|---|"]
+    for name, s in rows:
+        lines.append(f"| {name} | {s['episodes']} | {_cell(s, 'return')} | {_cell(s, 'drape_score')} | "
+                     f"{_cell(s, 'is_success', True)} | {_cell(s, 'torn', True)} |")
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("runs", nargs="+", help="run directories of agents/train_ppo.py (or model .zip files inside them)")
+    p.add_argument("--episodes", type=int, default=20, help="evaluation episodes per policy")
+    p.add_argument("--seed", type=int, default=1_000_000, help="seed of the first episode (then +1 each)")
+    p.add_argument("--model", choices=("final", "best", "latest"), default="final",
+                   help="which model of each run (final, best by EvalCallback, latest checkpoint)")
+    p.add_argument("--stochastic", action="store_true", help="sample actions instead of the policy mean")
+    p.add_argument("--baselines", nargs="*", default=["random", "scripted"],
+                   help="baselines from agents/baselines.py to evaluate on the same seeds (none: omit)")
+    p.add_argument("--markdown", default=None, metavar="FILE", help="also write the table (and command) here")
+    p.add_argument("--json", default=None, metavar="FILE", help="write per-episode results and summaries here")
+    return p
+
+
+def evaluate(argv: list[str] | None = None) -> dict[str, Any]:
+    args = build_parser().parse_args(argv)
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    seeds = [args.seed + i for i in range(args.episodes)]
+    runs = [common.resolve_run(r) for r in args.runs]
+    configs = [common.read_run_args(r) for r in runs]
+    env_id, env_kwargs = configs[0]["env"], configs[0]["env_kwargs"]
+    for r, c in zip(runs, configs):
+        if (c["env"], c["env_kwargs"]) != (env_id, env_kwargs):
+            raise ValueError(f"run {str(r)!r} was trained on {c['env']} {c['env_kwargs']}, "
+                             f"not {env_id} {env_kwargs}: evaluate runs of one env together")
+
+    env = gym.make(env_id, **env_kwargs)
+    rows, results = [], {"env": env_id, "env_kwargs": env_kwargs, "seeds": seeds, "policies": {}}
+    summaries = []
+    for path, run in zip(args.runs, runs):
+        model, stats = common.model_and_stats(path, args.model)
+        policy = ppo_policy(model, stats, env_id, env_kwargs, deterministic=not args.stochastic)
+        eps = run_episodes(env, lambda e, s: policy, seeds)
+        summary = summarize_episodes(eps)
+        summaries.append(summary)
+        name = f"PPO {run.name}"
+        rows.append((name, summary))
+        results["policies"][name] = {"model": str(model), "summary": summary, "episodes": eps}
+    if len(summaries) > 1:
+        rows.append((f"PPO, mean ± std over {len(summaries)} runs", summarize_runs(summaries)))
+        results["policies"]["PPO over runs"] = {"summary": rows[-1][1]}
+    for name, make in baseline_policies(args.baselines).items():
+        eps = run_episodes(env, make, seeds)
+        rows.append((name, summarize_episodes(eps)))
+        results["policies"][name] = {"summary": rows[-1][1], "episodes": eps}
+    env.close()
+
+    table = format_table(rows)
+    print(table)
+    command = "python -m agents.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
+    if args.markdown:
+        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.markdown).write_text(
+            f"Env `{env_id}` {json.dumps(env_kwargs) if env_kwargs else '(default scene)'}, "
+            f"{args.episodes} episodes per policy on seeds {seeds[0]}…{seeds[-1]}, "
+            f"{'stochastic' if args.stochastic else 'deterministic'} PPO actions ({args.model} model).\n\n"
+            f"{table}\n\nCommand: `{command}`\n")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps({**results, "command": command}, indent=2))
+    return results
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        evaluate(argv)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

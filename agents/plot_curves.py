@@ -1,0 +1,118 @@
+"""Learning curves (PNG): mean ± std over training seeds of the periodic evaluations of each run.
+
+Reads ``evaluations.npz`` written by ``agents/train_ppo.py``'s EvalCallback. Runs are aligned on
+the evaluation timesteps they share. Horizontal lines for baselines can be read from the JSON that
+``agents/evaluate.py --json`` writes.
+
+Examples::
+
+    python -m agents.plot_curves runs/ppo_s0 runs/ppo_s1 runs/ppo_s2 --out docs/learning_curve.png
+    python -m agents.plot_curves runs/ppo_s* --metric return --baselines-json docs/ppo_results.json
+"""
+
+from __future__ import annotations
+
+if __package__ in (None, ""):  # `python agents/plot_curves.py`: make `agents` importable
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from agents import common
+
+# metric → (key in evaluations.npz, axis label)
+METRICS = {"drape_score": ("drape_score", "final drape score"), "return": ("results", "episode return"),
+           "success": ("successes", "success rate")}
+
+
+def load_curve(run: Path, metric: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(timesteps, per-evaluation mean over its episodes)`` of one run."""
+    key = METRICS[metric][0]
+    path = run / common.EVAL_LOG_FILE
+    if not path.is_file():
+        raise ValueError(f"run {str(run)!r} has no {common.EVAL_LOG_FILE} (trained with --eval-freq 0?)")
+    with np.load(path) as d:
+        if key not in d:
+            raise ValueError(f"{path} has no {key!r} (metric {metric!r}); it has {sorted(d.keys())}")
+        return d["timesteps"].astype(np.int64), np.asarray(d[key], dtype=float).mean(axis=1)
+
+
+def aggregate(curves: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean and std over runs at the timesteps all runs evaluated."""
+    common_t = curves[0][0]
+    for t, _ in curves[1:]:
+        common_t = np.intersect1d(common_t, t)
+    if common_t.size == 0:
+        raise ValueError("the runs share no evaluation timestep (use the same --eval-freq and --n-envs)")
+    ys = np.stack([y[np.searchsorted(t, common_t)] for t, y in curves])
+    return common_t, ys.mean(axis=0), ys.std(axis=0)
+
+
+def plot(runs: list[Path], metric: str, out: Path, baselines: dict[str, float] | None = None,
+         title: str | None = None) -> Path:
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    import matplotlib.pyplot as plt
+
+    curves = [load_curve(r, metric) for r in runs]
+    t, mean, std = aggregate(curves)
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+    for (tr, yr), r in zip(curves, runs):
+        ax.plot(tr, yr, lw=0.8, alpha=0.35, label=None)
+    ax.plot(t, mean, lw=2, color="C0", label=f"PPO, mean ± std over {len(runs)} seed{'s' * (len(runs) > 1)}")
+    ax.fill_between(t, mean - std, mean + std, color="C0", alpha=0.25)
+    for i, (name, value) in enumerate((baselines or {}).items()):
+        ax.axhline(value, ls="--", lw=1.2, color=f"C{i + 1}", label=name)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel(METRICS[metric][1])
+    ax.set_title(title or f"{common.read_run_args(runs[0])['env']}: evaluation {METRICS[metric][1]}")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out
+
+
+def baselines_from_json(path: str, metric: str) -> dict[str, float]:
+    key = {"drape_score": "drape_score", "return": "return", "success": "is_success"}[metric]
+    with open(path) as f:
+        policies = json.load(f)["policies"]
+    return {name: p["summary"][key][0] for name, p in policies.items()
+            if not name.startswith("PPO") and key in p["summary"]}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m agents.plot_curves", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("runs", nargs="+", help="run directories (one per training seed)")
+    p.add_argument("--metric", choices=sorted(METRICS), default="drape_score", help="what to plot")
+    p.add_argument("--out", default="learning_curve.png", help="output PNG")
+    p.add_argument("--baselines-json", default=None, help="evaluate.py --json output: draw its baselines")
+    p.add_argument("--title", default=None)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        runs = [common.resolve_run(r) for r in args.runs]
+        base = baselines_from_json(args.baselines_json, args.metric) if args.baselines_json else None
+        out = plot(runs, args.metric, Path(args.out), base, args.title)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

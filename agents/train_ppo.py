@@ -1,0 +1,275 @@
+"""Train Stable-Baselines3 PPO on ClothDrag-v0 (or any registered env id).
+
+Hyperparameters come from ``agents/hyperparams/ppo.yml`` (rl-baselines3-zoo format, keyed by env id);
+command-line flags override them. Each run directory holds::
+
+    model.zip  vecnormalize.pkl  best_model.zip  evaluations.npz  checkpoints/  tb/  monitor/
+    args.json (command line, resolved settings, versions)  config.yml (the zoo entry used)
+    train_stats.json (wall time, env-steps/s)
+
+Examples::
+
+    python -m agents.train_ppo --total-timesteps 200000 --run-name quickstart
+    python -m agents.train_ppo --env-kwargs rows=6 cols=6 --total-timesteps 2000 --n-envs 2
+    python -m agents.train_ppo --resume runs/quickstart --total-timesteps 400000
+"""
+
+from __future__ import annotations
+
+if __package__ in (None, ""):  # `python agents/train_ppo.py`: make `agents` importable
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+from stable_baselines3.common.vec_env import VecNormalize
+
+from agents import common
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m agents.train_ppo", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--env", default=common.DEFAULT_ENV_ID, help="registered Gymnasium env id")
+    p.add_argument("--seed", type=int, default=0, help="seed of PPO and of the env workers")
+    p.add_argument("--total-timesteps", type=int, default=None,
+                   help="env steps to train (default: n_timesteps of the hyperparameter entry); "
+                        "with --resume, the total including the steps already done")
+    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: from the yml)")
+    p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KW",
+                   help='env constructor arguments: a JSON object or key=value pairs, e.g. rows=6 cols=6')
+    p.add_argument("--params", nargs="+", default=None, metavar="KW",
+                   help="override hyperparameter entries, key=value (e.g. n_steps=256 learning_rate=lin_1e-3)")
+    p.add_argument("--conf", default=str(common.DEFAULT_HYPERPARAMS), help="hyperparameter yml")
+    p.add_argument("--vec", choices=sorted(common.VEC_BACKENDS), default="subproc",
+                   help="vector-env backend of the training envs")
+    p.add_argument("--log-dir", default="runs", help="parent directory of the run directories")
+    p.add_argument("--run-name", default=None, help="run directory name (default: <env>_s<seed>_<time>)")
+    p.add_argument("--resume", default=None, metavar="PATH",
+                   help="continue a run: its directory (final model, else latest checkpoint) or a model .zip")
+    p.add_argument("--eval-freq", type=int, default=None,
+                   help="env steps between evaluations (default: total/20); 0 disables evaluation")
+    p.add_argument("--eval-episodes", type=int, default=10, help="episodes per evaluation")
+    p.add_argument("--save-freq", type=int, default=None,
+                   help="env steps between checkpoints (default: total/10); 0 disables checkpoints")
+    p.add_argument("--torch-threads", type=int, default=1,
+                   help="torch CPU threads (1 leaves the cores to the env workers)")
+    p.add_argument("--device", default="cpu", help="torch device")
+    p.add_argument("--no-progress-bar", action="store_true", help="disable SB3's progress bar")
+    p.add_argument("--verbose", type=int, default=0, choices=(0, 1, 2), help="SB3 verbosity")
+    return p
+
+
+def _positive(name: str, value: int | None, minimum: int = 1) -> None:
+    if value is not None and value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+
+
+class InfoEvalCallback(EvalCallback):
+    """``EvalCallback`` that also records final-step info values (drape score, springs torn) of each
+    evaluation episode into ``evaluations.npz`` and TensorBoard; a resumed run keeps its old curve."""
+
+    def __init__(self, *args, info_keys: tuple[str, ...] = (), previous: Path | None = None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.info_keys = tuple(k for k in info_keys if k != "is_success")  # the parent logs success
+        self.info_buffer: dict[str, list[float]] = {k: [] for k in self.info_keys}
+        self.evaluations_info: dict[str, list[list[float]]] = {k: [] for k in self.info_keys}
+        if previous is not None and previous.is_file():
+            with np.load(previous) as old:
+                self.evaluations_timesteps = old["timesteps"].tolist()
+                self.evaluations_results = old["results"].tolist()
+                self.evaluations_length = old["ep_lengths"].tolist()
+                if "successes" in old:
+                    self.evaluations_successes = old["successes"].tolist()
+                for k in self.info_keys:
+                    if k in old:
+                        self.evaluations_info[k] = old[k].tolist()
+
+    def _log_success_callback(self, locals_, globals_) -> None:
+        super()._log_success_callback(locals_, globals_)
+        if locals_["done"]:
+            for k in self.info_keys:
+                if k in locals_["info"]:
+                    self.info_buffer[k].append(float(locals_["info"][k]))
+
+    def _on_step(self) -> bool:
+        evaluating = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
+        if evaluating:
+            self.info_buffer = {k: [] for k in self.info_keys}
+        keep_going = super()._on_step()
+        if evaluating:
+            for k, vals in self.info_buffer.items():
+                if vals:
+                    self.evaluations_info[k].append(vals)
+                    self.logger.record(f"eval/mean_{k}", float(np.mean(vals)))
+            if self.log_path is not None:
+                extra = {k: v for k, v in self.evaluations_info.items() if v}
+                if self.evaluations_successes:
+                    extra["successes"] = self.evaluations_successes
+                np.savez(self.log_path, timesteps=self.evaluations_timesteps, results=self.evaluations_results,
+                         ep_lengths=self.evaluations_length, **extra)
+        return keep_going
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    import cloth_env
+
+    return {"python": platform.python_version(), "stable_baselines3": stable_baselines3.__version__,
+            "gymnasium": gymnasium.__version__, "torch": torch.__version__,
+            "cloth_env": getattr(cloth_env, "__version__", "unknown"), "numpy": np.__version__}
+
+
+def _setup_run(args) -> tuple[Path, dict[str, Any], Path | None, Path | None]:
+    """Run directory, settings (from yml / resumed run / flags), model and stats to resume from."""
+    resume_model = resume_stats = None
+    if args.resume:
+        resume_model, resume_stats = common.model_and_stats(args.resume, "final")
+        run = common.resolve_run(args.resume)
+        old = common.read_run_args(run)
+        env_id, entry = old["env"], dict(old["hyperparams"])
+        env_kwargs = dict(old["env_kwargs"])
+        if args.env_kwargs:
+            raise ValueError("--env-kwargs cannot change when resuming (the policy was trained on the old env)")
+    else:
+        env_id = args.env
+        entry = common.load_hyperparams(env_id, args.conf)
+        env_kwargs = common.parse_kwargs(args.env_kwargs)
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        run = Path(args.log_dir) / (args.run_name or f"{env_id.split(':')[-1]}_s{args.seed}_{stamp}")
+        if (run / common.ARGS_FILE).exists():
+            raise ValueError(f"run directory {str(run)!r} already exists; pick another --run-name or --resume it")
+    entry.update(common.parse_kwargs(args.params, "--params"))
+    if args.n_envs is not None:
+        entry["n_envs"] = args.n_envs
+    if args.total_timesteps is not None:
+        entry["n_timesteps"] = args.total_timesteps
+    settings = {"env": env_id, "env_kwargs": env_kwargs, "hyperparams": entry}
+    return run, settings, resume_model, resume_stats
+
+
+def train(argv: list[str] | None = None) -> Path:
+    """Run the script; returns the run directory."""
+    args = build_parser().parse_args(argv)
+    _positive("--n-envs", args.n_envs)
+    _positive("--total-timesteps", args.total_timesteps)
+    _positive("--eval-freq", args.eval_freq, 0)
+    _positive("--save-freq", args.save_freq, 0)
+    _positive("--eval-episodes", args.eval_episodes)
+    _positive("--torch-threads", args.torch_threads)
+
+    import torch
+
+    torch.set_num_threads(args.torch_threads)
+    run, settings, resume_model, resume_stats = _setup_run(args)
+    env_id, env_kwargs, entry = settings["env"], settings["env_kwargs"], settings["hyperparams"]
+    script, ppo_kwargs = common.split_hyperparams(entry)
+    n_envs, total = script["n_envs"], script["n_timesteps"]
+    _positive("n_envs", n_envs)
+    run.mkdir(parents=True, exist_ok=True)
+
+    venv = common.make_vec_env(env_id, n_envs, env_kwargs, vec=args.vec, monitor_dir=run / "monitor")
+    eval_env = common.make_vec_env(env_id, 1, env_kwargs, vec="dummy")
+    norm = script["normalize"]
+    gamma = float(ppo_kwargs.get("gamma", 0.99))
+    if norm is not None:
+        if resume_model is not None:
+            if resume_stats is None:
+                raise ValueError(f"run {str(run)!r} was trained with normalize but has no VecNormalize stats")
+            venv = VecNormalize.load(str(resume_stats), venv)
+            venv.training = True
+        else:
+            venv = VecNormalize(venv, gamma=gamma, **norm)
+        eval_env = VecNormalize(eval_env, training=False, norm_reward=False, gamma=gamma,
+                                **{k: v for k, v in norm.items() if k != "norm_reward"})
+    eval_env.seed(args.seed + 10_000)  # evaluation episodes differ from training episodes
+
+    if resume_model is not None:
+        model = PPO.load(str(resume_model), env=venv, device=args.device,
+                         tensorboard_log=str(run / "tb"), verbose=args.verbose)
+        remaining = max(0, total - model.num_timesteps)
+    else:
+        model = PPO(script["policy"], venv, seed=args.seed, device=args.device, verbose=args.verbose,
+                    tensorboard_log=str(run / "tb"), **ppo_kwargs)
+        remaining = total
+
+    previous_args = common.read_run_args(run) if resume_model is not None else None
+    with open(run / common.ARGS_FILE, "w") as f:
+        json.dump({**settings, "seed": args.seed, "vec": args.vec, "n_envs": n_envs, "total_timesteps": total,
+                   "conf": args.conf, "argv": sys.argv if argv is None else ["agents.train_ppo", *argv],
+                   "resumed_from": None if resume_model is None else str(resume_model),
+                   "versions": _versions(), "flags": vars(args), "previous": previous_args}, f, indent=2)
+    with open(run / common.CONFIG_FILE, "w") as f:
+        yaml.safe_dump({env_id.split(":")[-1]: entry}, f, sort_keys=True)
+
+    eval_freq = args.eval_freq if args.eval_freq is not None else max(total // 20, 1)
+    save_freq = args.save_freq if args.save_freq is not None else max(total // 10, 1)
+    callbacks = []
+    if eval_freq > 0:
+        callbacks.append(InfoEvalCallback(
+            info_keys=common.monitor_info_keys(env_id), previous=run / common.EVAL_LOG_FILE if resume_model else None,
+            eval_env=eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(eval_freq // n_envs, 1),
+            log_path=str(run), best_model_save_path=str(run), deterministic=True,
+            verbose=args.verbose))
+    if save_freq > 0:
+        callbacks.append(CheckpointCallback(save_freq=max(save_freq // n_envs, 1), save_path=str(run / "checkpoints"),
+                                            save_vecnormalize=True, verbose=args.verbose))
+
+    print(f"training PPO on {env_id} {env_kwargs or ''} for {remaining} steps, {n_envs} envs ({args.vec}) → {run}")
+    start_steps, t0 = model.num_timesteps, time.perf_counter()
+    interrupted = False
+    try:
+        model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), tb_log_name="PPO",
+                    reset_num_timesteps=resume_model is None, progress_bar=not args.no_progress_bar)
+    except KeyboardInterrupt:  # keep what was learned; --resume continues from here
+        interrupted = True
+    wall = time.perf_counter() - t0
+    model.save(run / common.MODEL_FILE)
+    if isinstance(model.get_env(), VecNormalize):
+        model.get_env().save(str(run / common.VECNORM_FILE))
+    steps = model.num_timesteps - start_steps
+    stats = {"timesteps": int(model.num_timesteps), "session_timesteps": int(steps), "wall_time_s": round(wall, 2),
+             "env_steps_per_s": round(steps / wall, 1) if wall > 0 else None, "n_envs": n_envs, "vec": args.vec,
+             "interrupted": interrupted, "cpu_count": os.cpu_count(),
+             "finished_utc": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    history = []
+    if (run / common.STATS_FILE).is_file():
+        with open(run / common.STATS_FILE) as f:
+            history = json.load(f).get("sessions", [])
+    with open(run / common.STATS_FILE, "w") as f:
+        json.dump({**stats, "sessions": [*history, stats]}, f, indent=2)
+    venv.close()
+    eval_env.close()
+    print(f"done: {model.num_timesteps} steps in {wall:.1f} s ({stats['env_steps_per_s']} env-steps/s); "
+          f"run saved in {run}")
+    return run
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        train(argv)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,265 @@
+"""Work-precision benchmark: error against run time for every integrator.
+
+Smooth scene: a horizontal cloth pinned at two corners swings down under gravity for T = 1 s (no
+contact, no tearing). Error = RMS particle-position distance to a converged reference (RK4 with
+a much smaller step; its own convergence is shown by halving that step), divided by the cloth
+width. Wall time = median over repeats of the whole T = 1 s run, JIT compile excluded (one
+warm-up run per integrator first). The observed order is the slope of log error against log h.
+
+Drag scene (contact, tearing): the default cloth hangs from a pin and the handle, which drags
+it over a sphere above the ground. Contact and tearing are not smooth, so pointwise error stops
+converging; the benchmark compares what an agent sees: final mean height, sphere coverage, max
+strain and torn springs, against the reference.
+
+    python -m cloth_env.bench.accuracy            # full run, writes docs/accuracy.{csv,md,png}
+    python -m cloth_env.bench.accuracy --quick    # small cloth, few points (a minute or two)
+
+Run with ``NUMBA_NUM_THREADS=1`` on a shared machine: the per-substep parallel regions then
+cost no thread synchronisation and timings are reproducible.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cloth_env.sim import (INTEGRATORS, Control, Plane, Scene, Solver, Sphere, Tearing,
+                           build_grid_cloth, max_strain)
+
+DT = 0.05  # control step (s): every run is a whole number of control steps
+T_END = 1.0
+
+# Substeps per control step swept for each integrator (h = DT / n), all inside the stability
+# bound of the default 16×16 cloth (semi-implicit h_max ≈ 8e-4 s, explicit Euler ≈ 1.1e-4 s).
+SWEEP = {
+    "semi_implicit": (80, 160, 320, 640, 1280, 2560, 5120),
+    "explicit_euler": (640, 1280, 2560, 5120),
+    "verlet": (80, 160, 320, 640, 1280),
+    "rk4": (40, 80, 160, 320),
+    "implicit_euler": (2, 4, 8, 16, 32, 64, 128, 256, 512, 1024),
+    "xpbd": (5, 10, 20, 40, 80, 160, 320, 640, 1280),
+}
+REF_SUBSTEPS = 2000  # reference: RK4, h = 2.5e-5 s; checked against 1000 (h = 5e-5 s)
+
+
+def smooth_scene(rows: int = 16, cols: int = 16) -> Scene:
+    """Horizontal cloth at z = 1 m pinned at its two ``top`` corners, released from rest."""
+    model = build_grid_cloth(rows, cols, origin=(0.0, 0.0, 1.0), u_axis=(1.0, 0.0, 0.0),
+                             v_axis=(0.0, 1.0, 0.0), pinned=("top_left", "top_right"), handle=None)
+    return Scene(model)
+
+
+def drag_scene(rows: int = 16, cols: int = 16) -> Scene:
+    """Default cloth hanging in the x–z plane, ground, sphere in front, default tearing."""
+    model = build_grid_cloth(rows, cols)
+    return Scene(model, colliders=(Plane(), Sphere(center=(0.25, 0.3, 0.2), radius=0.15)),
+                 tearing=Tearing())
+
+
+def drag_control(t: float) -> np.ndarray:
+    """Scripted handle: forward over the sphere, then down in front of it, then rest."""
+    if t < 1.0:
+        return np.array([0.0, 0.35, 0.0])
+    if t < 2.5:
+        return np.array([0.0, 0.05, -0.35])
+    return np.zeros(3)
+
+
+def simulate(scene: Scene, integrator: str, substeps: int, t_end: float = T_END, control=None):
+    """Run ``t_end`` seconds; return the final state and the wall time of the run (s)."""
+    solver = Solver(scene, DT, substeps=substeps, integrator=integrator)
+    state = solver.make_state()
+    n_steps = int(round(t_end / DT))
+    ctl = Control()
+    start = time.perf_counter()
+    for i in range(n_steps):
+        if control is not None:
+            ctl = Control(handle_velocity=control(i * DT))
+        solver.step(state, control=ctl)
+    return state, time.perf_counter() - start
+
+
+def rms_error(x: np.ndarray, x_ref: np.ndarray, size: float) -> float:
+    return float(np.sqrt(np.mean(np.sum((x - x_ref) ** 2, axis=-1))) / size)
+
+
+def fit_order(h, err) -> float:
+    """Least-squares slope of log(err) against log(h)."""
+    return float(np.polyfit(np.log(np.asarray(h)), np.log(np.asarray(err)), 1)[0])
+
+
+@dataclass
+class Point:
+    integrator: str
+    substeps: int
+    h: float
+    error: float
+    seconds: float
+
+
+def work_precision(scene: Scene, sweep: dict, ref_substeps: int, repeats: int = 3,
+                   t_end: float = T_END, log=print):
+    """Errors and median wall times for every (integrator, substeps) of ``sweep``."""
+    size = scene.model.width
+    x_ref = simulate(scene, "rk4", ref_substeps, t_end)[0].x
+    x_half = simulate(scene, "rk4", ref_substeps // 2, t_end)[0].x
+    ref_check = rms_error(x_half, x_ref, size)
+    log(f"reference rk4 h={DT / ref_substeps:.3g} s; vs h={2 * DT / ref_substeps:.3g} s: "
+        f"normalised RMS difference {ref_check:.2e}")
+    points = []
+    for name, subs in sweep.items():
+        simulate(scene, name, subs[0], DT)  # warm-up: JIT compile or cache load
+        for n in subs:
+            runs = [simulate(scene, name, n, t_end) for _ in range(repeats)]
+            err = rms_error(runs[0][0].x, x_ref, size)
+            sec = float(np.median([r[1] for r in runs]))
+            points.append(Point(name, n, DT / n, err, sec))
+            log(f"  {name:15s} n={n:5d} h={DT / n:.3g} s  error={err:.3e}  time={sec * 1e3:9.2f} ms")
+    return points, ref_check
+
+
+def orders(points, ref_check: float, n_fit: int = 3) -> dict[str, float]:
+    """Fitted order per integrator over its ``n_fit`` smallest steps whose error is well above
+    the reference's own error (the asymptotic range)."""
+    out = {}
+    for name in dict.fromkeys(p.integrator for p in points):
+        pts = [p for p in points if p.integrator == name and p.error > 20 * ref_check]
+        pts = sorted(pts, key=lambda p: p.h)[:n_fit]
+        out[name] = fit_order([p.h for p in pts], [p.error for p in pts]) if len(pts) >= 2 else math.nan
+    return out
+
+
+def time_for_error(points, name: str, target: float) -> float:
+    """Wall time the integrator needs for ``target`` error (log-log interpolation; nan if the
+    sweep does not bracket it)."""
+    pts = sorted((p for p in points if p.integrator == name), key=lambda p: p.error)
+    errs = np.log([p.error for p in pts])
+    secs = np.log([p.seconds for p in pts])
+    lt = math.log(target)
+    if not (errs[0] <= lt <= errs[-1]):
+        return math.nan
+    return float(np.exp(np.interp(lt, errs, secs)))
+
+
+def drag_quantities(scene: Scene, state) -> dict[str, float]:
+    x = state.x
+    sph = scene.packed["spheres"][0]
+    d = np.linalg.norm(x - sph[:3], axis=1)
+    # Coverage: share of particles resting on the sphere's upper half (within 1 cm of it).
+    on_cap = (d < sph[3] + 0.01) & (x[:, 2] > sph[2])
+    return {"mean_height": float(x[:, 2].mean()), "coverage": float(on_cap.mean()),
+            "max_strain": float(max_strain(scene.model, state)),
+            "torn": int(round(scene.model.n_springs - state.alive.sum()))}
+
+
+def drag_comparison(scene: Scene, sweep: dict, ref_substeps: int, t_end: float, log=print):
+    ref, _ = simulate(scene, "rk4", ref_substeps, t_end, drag_control)
+    rows = [dict(integrator="rk4 (reference)", substeps=ref_substeps, h=DT / ref_substeps,
+                 seconds=math.nan, **drag_quantities(scene, ref))]
+    log(f"drag scene reference: {rows[0]}")
+    for name, subs in sweep.items():
+        for n in subs:
+            st, sec = simulate(scene, name, n, t_end, drag_control)
+            q = drag_quantities(scene, st)
+            rows.append(dict(integrator=name, substeps=n, h=DT / n, seconds=sec, **q))
+            log(f"  {name:15s} n={n:5d} " + " ".join(f"{k}={v:.4g}" for k, v in q.items()))
+    return rows
+
+
+def plot(points, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 5))
+    for name in dict.fromkeys(p.integrator for p in points):
+        pts = sorted((p for p in points if p.integrator == name), key=lambda p: p.seconds)
+        ax.loglog([p.seconds for p in pts], [p.error for p in pts], "o-", label=name)
+    ax.set_xlabel("wall time for T = 1 s of simulation (s, median)")
+    ax.set_ylabel("RMS position error / cloth width")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="8×8 cloth, 3 points per integrator, 1 repeat")
+    ap.add_argument("--repeats", type=int, default=None)
+    ap.add_argument("--out", default="docs", help="directory for accuracy.{csv,md,png}")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if args.quick:
+        rows = cols = 8
+        sweep = {k: v[:3] if k not in ("implicit_euler", "xpbd") else v[-3:] for k, v in SWEEP.items()}
+        ref_sub, repeats, t_drag = 1000, 1, 2.0
+    else:
+        rows = cols = 16
+        sweep, ref_sub, repeats, t_drag = SWEEP, REF_SUBSTEPS, 3, 3.0
+    repeats = args.repeats or repeats
+    cmd = "python -m cloth_env.bench.accuracy" + (" --quick" if args.quick else "")
+    threads = os.environ.get("NUMBA_NUM_THREADS", "default")
+
+    scene = smooth_scene(rows, cols)
+    print(f"smooth scene {rows}x{cols}, T={T_END} s, {repeats} repeats, NUMBA_NUM_THREADS={threads}")
+    points, ref_check = work_precision(scene, sweep, ref_sub, repeats)
+    fitted = orders(points, ref_check)
+
+    with open(out / "accuracy.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["scene", "integrator", "substeps", "h_s", "error", "seconds"])
+        for p in points:
+            w.writerow(["smooth", p.integrator, p.substeps, f"{p.h:.6g}", f"{p.error:.6e}", f"{p.seconds:.6g}"])
+    plot(points, out / "accuracy.png", f"Work-precision, {rows}x{cols} cloth swinging 1 s")
+
+    drag = drag_comparison(drag_scene(rows, cols), {k: (v[0], v[-1]) for k, v in sweep.items()},
+                           ref_sub, t_drag)
+    with open(out / "accuracy_drag.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(drag[0]))
+        w.writeheader()
+        w.writerows(drag)
+
+    base = "semi_implicit"
+    lines = [f"Command: `NUMBA_NUM_THREADS={threads} {cmd}` ({rows}×{cols} cloth, median of "
+             f"{repeats} runs, JIT excluded). Reference: RK4 with h = {DT / ref_sub:.3g} s; halving "
+             f"its step changes it by {ref_check:.1e} (normalised RMS).", "",
+             "| integrator | h (s) | substeps / 0.05 s | error (RMS / width) | time for 1 s (ms) |",
+             "|---|---|---|---|---|"]
+    for p in points:
+        lines.append(f"| {p.integrator} | {p.h:.3g} | {p.substeps} | {p.error:.2e} | {p.seconds * 1e3:.1f} |")
+    lines += ["", "| integrator | fitted order (3 smallest h) | expected |", "|---|---|---|"]
+    for name, o in fitted.items():
+        lines.append(f"| {name} | {o:.2f} | {INTEGRATORS[name].order} |")
+    lines += ["", "Time to reach a given error, relative to semi-implicit Euler (< 1 = faster; "
+              "nan = outside the swept range):", "",
+              "| target error | " + " | ".join(sweep) + " |", "|---" * (len(sweep) + 1) + "|"]
+    base_errs = sorted(p.error for p in points if p.integrator == base)
+    for target in np.geomspace(base_errs[0], base_errs[-1], 5):
+        t0 = time_for_error(points, base, target)
+        cells = [f"{time_for_error(points, n, target) / t0:.2f}" for n in sweep]
+        lines.append(f"| {target:.1e} (semi-implicit: {t0 * 1e3:.1f} ms) | " + " | ".join(cells) + " |")
+    lines += ["", f"Drag scene ({t_drag:g} s scripted drag over the sphere, contact + tearing): "
+              "quantities at the end against the RK4 reference.", "",
+              "| integrator | h (s) | mean height (m) | coverage | max strain | torn | time (ms) |",
+              "|---|---|---|---|---|---|---|"]
+    for r in drag:
+        lines.append(f"| {r['integrator']} | {r['h']:.3g} | {r['mean_height']:.4f} | {r['coverage']:.3f} | "
+                     f"{r['max_strain']:.3f} | {r['torn']} | {r['seconds'] * 1e3:.0f} |")
+    (out / "accuracy.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,263 @@
+"""Fast semi-implicit path for grid cloths: the same physics as ``springs.py`` + ``integrate.py``,
+laid out as a stencil so LLVM vectorises both passes with contiguous loads instead of gathers.
+
+Layout (built by :class:`GridLayout`): structure of arrays, one flat row-major index per particle.
+Cloth ``b`` owns ``rows + 2`` grid rows; its two first rows are padding, so every stencil offset
+(at most two rows) lands in padding that stays zero and finite - a neighbour cloth never leaks in,
+and no index needs a bounds check or a wrap-around select. Spring slot ``(d, i)`` is the spring
+from particle ``i`` along direction ``d`` (:data:`DIRECTIONS`); slots with no spring have
+``k = nu = alive = 0``. Per substep, pass 1 stores each spring's ``g = f/|d|`` once; pass 2
+gathers ``g·d`` from the 12 slots of each particle and integrates into the other position/velocity
+buffer (double buffering: the passes read one buffer and write the other, so neighbours never see
+a half-updated state, and no kernel picks its buffer with an ``if``).
+
+All substeps of a control step run in one compiled call; a batch of cloths is split into groups
+(one per thread), each group runs all its substeps without synchronisation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .._jit import njit, njit_noalias, njit_parallel, prange
+from .collide import collide_point
+
+# (row, column) step of each slot's spring; same order as the families in ``build_grid_cloth``.
+DIRECTIONS = ((0, 1), (1, 0), (1, 1), (1, -1), (0, 2), (2, 0))
+PAD_ROWS = 2
+
+
+@njit
+def _slot(i, q, x, y, z, vx, vy, vz, rest, k, nu, alive, g, max_force, max_strain):
+    dx = x[q] - x[i]
+    dy = y[q] - y[i]
+    dz = z[q] - z[i]
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    inv = 1.0 / length if length > 1e-12 else 0.0
+    dvu = ((vx[q] - vx[i]) * dx + (vy[q] - vy[i]) * dy + (vz[q] - vz[i]) * dz) * inv
+    f = (k[i] * (length - rest[i]) + nu[i] * dvu) * alive[i]
+    if max_force is not None:
+        if abs(f) > max_force:
+            alive[i] = 0.0
+            f = 0.0
+    if max_strain is not None:
+        if alive[i] > 0.0 and length - rest[i] > max_strain * rest[i]:
+            alive[i] = 0.0
+            f = 0.0
+    g[i] = f * inv
+
+
+@njit_noalias
+def _springs(lo, hi, cols, x, y, z, vx, vy, vz, rest, k, nu, alive, g, max_force, max_strain):
+    """Pass 1 over particles ``lo..hi``: ``g`` of the six slots starting at each particle."""
+    c = np.uint64(cols)
+    one = np.uint64(1)
+    two = np.uint64(2)
+    for i in range(np.uint64(lo), np.uint64(hi)):
+        _slot(i, i + one, x, y, z, vx, vy, vz, rest[0], k[0], nu[0], alive[0], g[0], max_force, max_strain)
+        _slot(i, i + c, x, y, z, vx, vy, vz, rest[1], k[1], nu[1], alive[1], g[1], max_force, max_strain)
+        _slot(i, i + c + one, x, y, z, vx, vy, vz, rest[2], k[2], nu[2], alive[2], g[2], max_force,
+              max_strain)
+        _slot(i, i + c - one, x, y, z, vx, vy, vz, rest[3], k[3], nu[3], alive[3], g[3], max_force,
+              max_strain)
+        _slot(i, i + two, x, y, z, vx, vy, vz, rest[4], k[4], nu[4], alive[4], g[4], max_force, max_strain)
+        _slot(i, i + two * c, x, y, z, vx, vy, vz, rest[5], k[5], nu[5], alive[5], g[5], max_force,
+              max_strain)
+
+
+@njit
+def _gather(i, x, g, cols):
+    """Spring force component on particle ``i``: ``+g·d`` of its own slots, ``-g·d`` of the slots
+    that end at it (``d`` from the first end to the second)."""
+    c = np.uint64(cols)
+    one = np.uint64(1)
+    two = np.uint64(2)
+    xi = x[i]
+    return (g[0][i] * (x[i + one] - xi) + g[0][i - one] * (x[i - one] - xi)
+            + g[1][i] * (x[i + c] - xi) + g[1][i - c] * (x[i - c] - xi)
+            + g[2][i] * (x[i + c + one] - xi) + g[2][i - c - one] * (x[i - c - one] - xi)
+            + g[3][i] * (x[i + c - one] - xi) + g[3][i - c + one] * (x[i - c + one] - xi)
+            + g[4][i] * (x[i + two] - xi) + g[4][i - two] * (x[i - two] - xi)
+            + g[5][i] * (x[i + two * c] - xi) + g[5][i - two * c] * (x[i - two * c] - xi))
+
+
+@njit_noalias
+def _update(lo, hi, cols, x, y, z, vx, vy, vz, g, mass, inv_mass, gravity, h, drag, wind, b,
+            xn, yn, zn, vxn, vyn, vzn):
+    """Pass 2 over particles ``lo..hi`` of cloth ``b``: ``v += h F/m``, ``x += h v`` into the
+    other buffer. ``wind[b]`` is the cloth's force per unit mass."""
+    gx = gravity[0]
+    gy = gravity[1]
+    gz = gravity[2]
+    for i in range(np.uint64(lo), np.uint64(hi)):
+        m = mass[i]
+        fx = _gather(i, x, g, cols) + m * gx
+        fy = _gather(i, y, g, cols) + m * gy
+        fz = _gather(i, z, g, cols) + m * gz
+        if drag is not None:
+            fx -= drag * m * vx[i]
+            fy -= drag * m * vy[i]
+            fz -= drag * m * vz[i]
+        if wind is not None:
+            fx += m * wind[b, 0]
+            fy += m * wind[b, 1]
+            fz += m * wind[b, 2]
+        im = inv_mass[i]
+        ux = vx[i] + h * im * fx
+        uy = vy[i] + h * im * fy
+        uz = vz[i] + h * im * fz
+        xn[i] = x[i] + h * ux
+        yn[i] = y[i] + h * uy
+        zn[i] = z[i] + h * uz
+        vxn[i] = ux
+        vyn[i] = uy
+        vzn[i] = uz
+
+
+@njit
+def _collide(lo, hi, x, y, z, vx, vy, vz, inv_mass, planes, spheres, capsules, boxes):
+    """Contacts of the free particles ``lo..hi`` (a separate pass keeps pass 2 branch-free)."""
+    for i in range(lo, hi):
+        if inv_mass[i] > 0.0:
+            px, py, pz, ux, uy, uz = collide_point(x[i], y[i], z[i], vx[i], vy[i], vz[i],
+                                                   planes, spheres, capsules, boxes)
+            x[i] = px
+            y[i] = py
+            z[i] = pz
+            vx[i] = ux
+            vy[i] = uy
+            vz[i] = uz
+
+
+@njit
+def _substep(b0, b1, block, first, n_real, cols, h, x, v, xn, vn, rest, k, nu, alive, g, mass,
+             inv_mass, gravity, drag, wind, planes, spheres, capsules, boxes, max_force, max_strain):
+    """One substep of cloths ``b0..b1``: state ``(x, v)`` → ``(xn, vn)``."""
+    for b in range(b0, b1):
+        lo = b * block + first
+        _springs(lo, lo + n_real, cols, x[0], x[1], x[2], v[0], v[1], v[2], rest, k, nu, alive, g,
+                 max_force, max_strain)
+    for b in range(b0, b1):
+        lo = b * block + first
+        _update(lo, lo + n_real, cols, x[0], x[1], x[2], v[0], v[1], v[2], g, mass, inv_mass, gravity,
+                h, drag, wind, b, xn[0], xn[1], xn[2], vn[0], vn[1], vn[2])
+        _collide(lo, lo + n_real, xn[0], xn[1], xn[2], vn[0], vn[1], vn[2], inv_mass, planes, spheres,
+                 capsules, boxes)
+
+
+@njit_parallel
+def run_semi_implicit_grid(n_sub, h, x, v, alive, groups, block, first, cols, slot_dir, slot_idx,
+                           xa, va, xb, vb, rest, k, nu, alive_slots, g, mass, inv_mass, gravity,
+                           drag, wind, planes, spheres, capsules, boxes, max_force, max_strain):
+    """All substeps of one control step for a batch of grid cloths, one thread per group of
+    cloths (``groups`` holds the first cloth of each group and the end). ``x, v`` (AoS, all
+    cloths) and ``alive`` (model spring order) are copied into the stencil layout and back."""
+    n_real = x.shape[0] // (groups[-1])
+    n_springs = alive.shape[0] // (groups[-1])
+    for gi in prange(groups.shape[0] - 1):
+        b0 = groups[gi]
+        b1 = groups[gi + 1]
+        for b in range(b0, b1):
+            for p in range(n_real):
+                i = b * block + first + p
+                q = b * n_real + p
+                for c in range(3):
+                    xa[c][i] = x[q, c]
+                    va[c][i] = v[q, c]
+            for s in range(n_springs):
+                alive_slots[slot_dir[s]][b * block + slot_idx[s]] = alive[b * n_springs + s]
+        # Swapping the buffers here (not choosing them inside the passes) keeps the passes
+        # vectorised.
+        xs, vs, xn, vn = xa, va, xb, vb
+        for _ in range(n_sub):
+            _substep(b0, b1, block, first, n_real, cols, h, xs, vs, xn, vn, rest, k, nu, alive_slots, g,
+                     mass, inv_mass, gravity, drag, wind, planes, spheres, capsules, boxes, max_force,
+                     max_strain)
+            xs, xn = xn, xs
+            vs, vn = vn, vs
+        _copy_out(b0, b1, block, first, n_real, n_springs, x, v, alive, xs, vs, alive_slots, slot_dir,
+                  slot_idx)
+
+
+@njit
+def _copy_out(b0, b1, block, first, n_real, n_springs, x, v, alive, xs, vs, alive_slots, slot_dir,
+              slot_idx):
+    for b in range(b0, b1):
+        for p in range(n_real):
+            i = b * block + first + p
+            q = b * n_real + p
+            for c in range(3):
+                x[q, c] = xs[c][i]
+                v[q, c] = vs[c][i]
+        for s in range(n_springs):
+            alive[b * n_springs + s] = alive_slots[slot_dir[s]][b * block + slot_idx[s]]
+
+
+class GridLayout:
+    """Stencil buffers of ``batch`` copies of a grid cloth, or ``None`` from :meth:`build` when
+    the model's springs are not all grid springs (then the general kernels are used)."""
+
+    def __init__(self, model, batch: int, slot_dir: np.ndarray, slot_idx: np.ndarray) -> None:
+        rows, cols = model.rows, model.cols
+        self.batch, self.cols = batch, cols
+        self.block = (rows + PAD_ROWS) * cols
+        self.first = PAD_ROWS * cols
+        size = (batch * (rows + PAD_ROWS) + PAD_ROWS) * cols  # trailing padding for the last cloth
+        self.slot_dir, self.slot_idx = slot_dir, slot_idx
+        where = (np.arange(batch)[:, None] * self.block + slot_idx[None]).ravel()
+        dirs = np.tile(slot_dir, batch)
+        particles = (np.arange(batch)[:, None] * self.block + self.first
+                     + np.arange(model.n_particles)[None]).ravel()
+        rest, k, nu = (np.zeros((len(DIRECTIONS), size)) for _ in range(3))
+        rest[dirs, where] = np.tile(model.rest_length, batch)
+        k[dirs, where] = np.tile(model.stiffness, batch)
+        nu[dirs, where] = np.tile(model.damping, batch)
+        self.mass, self.inv_mass = np.zeros(size), np.zeros(size)
+        self.mass[particles] = np.tile(model.mass, batch)
+        self.inv_mass[particles] = np.tile(model.inv_mass, batch)
+        # Rows of 2-D buffers, passed as tuples of distinct 1-D arrays (noalias-safe).
+        self._bufs = [np.zeros((3, size)) for _ in range(4)]
+        self._alive = np.zeros((len(DIRECTIONS), size))
+        self._g = np.zeros((len(DIRECTIONS), size))
+        self.xa, self.va, self.xb, self.vb = (tuple(b) for b in self._bufs)
+        self.rest, self.k, self.nu = tuple(rest), tuple(k), tuple(nu)
+        self.alive, self.g = tuple(self._alive), tuple(self._g)
+        self._groups: dict[int, np.ndarray] = {}
+
+    @classmethod
+    def build(cls, model, batch: int | None) -> GridLayout | None:
+        rows, cols = model.rows, model.cols
+        if rows * cols != model.n_particles or model.n_springs == 0:
+            return None
+        a, b = model.springs[:, 0], model.springs[:, 1]
+        dr = b // cols - a // cols
+        dc = b % cols - a % cols
+        slot_dir = np.full(a.shape, -1, dtype=np.int64)
+        for d, (sr, sc) in enumerate(DIRECTIONS):
+            slot_dir[(dr == sr) & (dc == sc)] = d
+        if np.any(slot_dir < 0):
+            return None
+        slot_idx = PAD_ROWS * cols + a
+        if np.unique(slot_dir * (rows + PAD_ROWS) * cols + slot_idx).size != a.size:
+            return None  # two springs in one slot
+        return cls(model, batch or 1, slot_dir, slot_idx)
+
+    def groups(self, n_threads: int) -> np.ndarray:
+        """First cloth of each thread's group, then the batch size."""
+        n = max(1, min(self.batch, n_threads))
+        if n not in self._groups:
+            self._groups[n] = (np.arange(n + 1, dtype=np.int64) * self.batch) // n
+        return self._groups[n]
+
+    def run(self, n_sub, h, x, v, alive, gravity, drag, wind, planes, spheres, capsules, boxes,
+            max_force, max_strain) -> None:
+        """Advance ``x, v`` (``(batch·n, 3)``) and ``alive`` (``(batch·n_springs,)``) in place."""
+        groups = self.groups(numba.get_num_threads())
+        run_semi_implicit_grid(n_sub, h, x, v, alive, groups, self.block, self.first,
+                               self.cols, self.slot_dir, self.slot_idx, self.xa, self.va, self.xb,
+                               self.vb, self.rest, self.k, self.nu, self.alive, self.g, self.mass,
+                               self.inv_mass, gravity, drag, wind, planes, spheres, capsules, boxes,
+                               max_force, max_strain)

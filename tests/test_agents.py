@@ -1,0 +1,174 @@
+"""Training scripts (agents/): hyperparameter file, command lines, train → save → reload → evaluate."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents import common, evaluate, plot_curves, train_ppo
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPTS = ("train_ppo", "evaluate", "enjoy", "plot_curves")
+TINY = {"rows": 6, "cols": 6}  # small cloth: fast steps, same task
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+
+def test_help_of_each_script_both_ways():
+    procs = [subprocess.Popen([sys.executable, *cmd, "--help"], cwd="/", stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True)
+             for cmd in ([str(ROOT / "agents" / f"{s}.py")] for s in SCRIPTS)]
+    procs.append(subprocess.Popen([sys.executable, "-m", "agents.train_ppo", "--help"], cwd=ROOT,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    for p in procs:
+        out, err = p.communicate(timeout=120)
+        assert p.returncode == 0, err
+        assert out.startswith("usage: python -m agents."), out[:200]
+
+
+@pytest.mark.parametrize("env_id", ["ClothDrag-v0", "cloth_env:ClothDrag-v0", "Pendulum-v1"])
+def test_hyperparams_load_and_build_ppo(env_id):
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    script, ppo_kwargs = common.split_hyperparams(common.load_hyperparams(env_id))
+    assert script["n_envs"] >= 1 and script["n_timesteps"] > 0 and script["policy"] == "MlpPolicy"
+    kwargs = TINY if "Cloth" in env_id else {}
+    model = PPO(script["policy"], DummyVecEnv([lambda: gym.make(env_id, **kwargs)]), device="cpu", **ppo_kwargs)
+    for key in ("n_steps", "batch_size", "gamma", "n_epochs"):
+        if key in ppo_kwargs:
+            assert getattr(model, key) == ppo_kwargs[key]
+
+
+def test_hyperparams_errors_and_schedules(tmp_path):
+    with pytest.raises(ValueError, match="no entry"):
+        common.load_hyperparams("NoSuchEnv-v0")
+    with pytest.raises(ValueError, match="does not exist"):
+        common.load_hyperparams("Pendulum-v1", tmp_path / "missing.yml")
+    script, ppo = common.split_hyperparams({"learning_rate": "lin_1e-3", "normalize": "{'norm_reward': False}",
+                                            "policy_kwargs": "dict(net_arch=[8], activation_fn=nn.Tanh)"})
+    assert ppo["learning_rate"](1.0) == pytest.approx(1e-3) and ppo["learning_rate"](0.5) == pytest.approx(5e-4)
+    assert script["normalize"] == {"norm_reward": False}
+    assert ppo["policy_kwargs"]["net_arch"] == [8]
+    with pytest.raises(ValueError, match="schedule"):
+        common.split_hyperparams({"learning_rate": "exp_1e-3"})
+    with pytest.raises(ValueError, match="policy_kwargs"):
+        common.split_hyperparams({"policy_kwargs": "__import__('os')"})
+
+
+def test_parse_kwargs():
+    assert common.parse_kwargs(['{"rows": 6, "wind": null}']) == {"rows": 6, "wind": None}
+    assert common.parse_kwargs(["rows=6", "max_speed=0.5", "name=abc", "flag=true"]) == {
+        "rows": 6, "max_speed": 0.5, "name": "abc", "flag": True}
+    with pytest.raises(ValueError, match="--env-kwargs"):
+        common.parse_kwargs(["rows"])
+    with pytest.raises(ValueError, match="JSON"):
+        common.parse_kwargs(["{rows: 6}"])
+
+
+def test_bad_flags_give_clear_errors(tmp_path):
+    with pytest.raises(ValueError, match="--n-envs"):
+        train_ppo.train(["--env", "Pendulum-v1", "--n-envs", "0", "--log-dir", str(tmp_path)])
+    with pytest.raises(ValueError, match="vec must be one of"):
+        common.make_vec_env("Pendulum-v1", 2, vec="nope")
+    with pytest.raises(ValueError, match="not a run directory"):
+        common.resolve_run(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def cloth_run(tmp_path_factory):
+    """A tiny ClothDrag run: 2 subprocess envs, 256 steps, with evaluations and checkpoints."""
+    log = tmp_path_factory.mktemp("runs")
+    run = train_ppo.train(["--env", "ClothDrag-v0", "--env-kwargs", json.dumps(TINY), "--n-envs", "2",
+                           "--total-timesteps", "256", "--params", "n_steps=64", "batch_size=64", "n_epochs=2",
+                           "--eval-freq", "128", "--eval-episodes", "2", "--save-freq", "128",
+                           "--log-dir", str(log), "--run-name", "tiny", "--no-progress-bar"])
+    return run
+
+
+def test_train_writes_a_complete_run(cloth_run):
+    names = {p.name for p in cloth_run.iterdir()}
+    assert {"model.zip", "vecnormalize.pkl", "best_model.zip", "evaluations.npz", "args.json", "config.yml",
+            "train_stats.json", "checkpoints", "tb", "monitor"} <= names
+    args = common.read_run_args(cloth_run)
+    assert args["env"] == "ClothDrag-v0" and args["env_kwargs"] == TINY and args["n_envs"] == 2
+    stats = json.loads((cloth_run / "train_stats.json").read_text())
+    assert stats["timesteps"] == 256 and stats["env_steps_per_s"] > 0
+    with np.load(cloth_run / "evaluations.npz") as d:
+        assert d["timesteps"].tolist() == [128, 256]
+        assert d["drape_score"].shape == (2, 2) and np.isfinite(d["drape_score"]).all()
+    assert len(list((cloth_run / "checkpoints").glob("rl_model_vecnormalize_*_steps.pkl"))) == 2
+
+
+def test_evaluate_uses_vecnormalize_and_repeats_exactly(cloth_run, tmp_path):
+    model, stats = common.model_and_stats(cloth_run)
+    assert stats is not None and stats.name == "vecnormalize.pkl"
+    norm = common.load_obs_normalizer(stats, "ClothDrag-v0", TINY)
+    assert norm.obs_rms.count > 100 and not norm.training  # trained statistics, frozen
+    argv = [str(cloth_run), "--episodes", "2", "--seed", "5", "--baselines", "random", "scripted"]
+    first = evaluate.evaluate([*argv, "--markdown", str(tmp_path / "t.md"), "--json", str(tmp_path / "r.json")])
+    second = evaluate.evaluate(argv)
+    assert first["policies"] == second["policies"]
+    ppo = first["policies"]["PPO tiny"]["summary"]
+    assert ppo["episodes"] == 2 and {"return", "drape_score", "is_success", "torn"} <= set(ppo)
+    assert set(first["policies"]) == {"PPO tiny", "random", "scripted"}
+    assert "| PPO tiny | 2 |" in (tmp_path / "t.md").read_text()
+
+
+def test_resume_continues_the_run_and_its_curve(cloth_run, tmp_path):
+    import shutil
+
+    run = tmp_path / "tiny"
+    shutil.copytree(cloth_run, run)
+    (run / "model.zip").unlink()  # interrupted run: resume must pick the latest checkpoint
+    assert common.model_and_stats(run)[0].name == "rl_model_256_steps.zip"
+    train_ppo.train(["--resume", str(run), "--total-timesteps", "384", "--eval-freq", "128",
+                     "--eval-episodes", "1", "--save-freq", "0", "--no-progress-bar"])
+    stats = json.loads((run / "train_stats.json").read_text())
+    assert stats["timesteps"] == 384 and len(stats["sessions"]) == 2
+    with np.load(run / "evaluations.npz") as d:
+        assert d["timesteps"].tolist() == [128, 256, 384]
+    assert common.read_run_args(run)["resumed_from"].endswith("rl_model_256_steps.zip")
+
+
+def test_plot_curves_and_enjoy(cloth_run, tmp_path):
+    out = tmp_path / "curve.png"
+    assert plot_curves.main([str(cloth_run), str(cloth_run), "--out", str(out)]) == 0
+    assert out.stat().st_size > 1000
+    t, mean, std = plot_curves.aggregate([plot_curves.load_curve(cloth_run, "drape_score")] * 2)
+    assert t.tolist() == [128, 256] and np.all(std == 0)
+    gif = tmp_path / "p.gif"
+    proc = _run("-m", "agents.enjoy", str(cloth_run), "--out", str(gif), "--every", "10")
+    assert proc.returncode == 0, proc.stderr
+    import imageio.v3 as iio
+
+    frames = iio.imread(gif)
+    assert frames.ndim == 4 and frames.shape[0] >= 2 and frames.std() > 0
+
+
+def test_notebook_runs_with_a_tiny_budget(tmp_path):
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    nb = nbformat.read(ROOT / "notebooks" / "training.ipynb", as_version=4)
+    env = {"CLOTH_NB_ENV_KWARGS": json.dumps(TINY), "CLOTH_NB_TIMESTEPS": "128", "CLOTH_NB_N_ENVS": "1",
+           "CLOTH_NB_EPISODES": "1", "CLOTH_NB_LOG_DIR": str(tmp_path)}
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)  # the kernel inherits the environment
+    try:
+        nbclient.NotebookClient(nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(ROOT)}}).execute()
+    finally:
+        for k, v in old.items():
+            os.environ.pop(k) if v is None else os.environ.__setitem__(k, v)
+    assert (tmp_path / "notebook" / "model.zip").is_file()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.get("output_type") == "error"]
+    assert any("image/png" in o.get("data", {}) for o in outputs)
