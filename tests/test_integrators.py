@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from cloth_env.bench.accuracy import fit_order, rms_error, simulate, smooth_scene
+from cloth_env.bench.accuracy import ORDER_SWEEP, fit_order, rms_error, simulate, smooth_scene
 from cloth_env.sim import (INTEGRATORS, ClothModel, ClothState, Control, Plane, Scene, Solver,
                            SpringFamily, Sphere, Tearing, build_grid_cloth)
 from cloth_env.sim._kernels.integrators import CG_RTOL
@@ -13,16 +13,6 @@ from cloth_env.sim.model import _ell
 
 EXPLICIT = [n for n, s in INTEGRATORS.items() if s.explicit]
 
-# Substeps per 0.05 s for the order fit on a 5×5 cloth (ω_max ≈ 590 rad/s): inside every
-# explicit bound and small enough to be in the asymptotic range.
-ORDER_SWEEP = {
-    "semi_implicit": (20, 40, 80),
-    "explicit_euler": (640, 1280, 2560),
-    "verlet": (20, 40, 80),
-    "rk4": (20, 40, 80),
-    "implicit_euler": (160, 320, 640),
-    "xpbd": (160, 320, 640),
-}
 T_ORDER = 0.5
 
 
@@ -123,8 +113,8 @@ def test_unconditionally_stable_integrators_default_to_one_substep(name):
 
 
 def test_implicit_stable_at_30hz_with_stiffest_cloth_of_the_map():
-    k = 1e7
-    model = build_grid_cloth(16, 16, structural=SpringFamily(k, 0.01), shear=SpringFamily(k / 2, 0.005),
+    k = 1e7  # the map's stiffest cloth (8×8, cloth_env.bench.stability.map_scene)
+    model = build_grid_cloth(8, 8, structural=SpringFamily(k, 0.01), shear=SpringFamily(k / 2, 0.005),
                              bending=SpringFamily(k / 10, 0.002))
     scene = Scene(model, colliders=(Plane(), Sphere(center=(0.25, 0.3, 0.2), radius=0.15)))
     solver = Solver(scene, 1 / 30, integrator="implicit_euler")

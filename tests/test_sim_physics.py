@@ -114,9 +114,10 @@ def test_cloth_energy_bounded_without_damping():
         e.append(float(total_energy(model, st)))
     e = np.array(e) - e0
     swing = G * model.total_mass * 0.15  # potential energy released by the fall of the centre of mass
-    # Bounded: the symplectic energy error is O(h ω_max) of the oscillating energy, no secular growth.
-    assert np.max(np.abs(e)) < 0.05 * swing
-    assert abs(e[-100:].mean() - e[:100].mean()) < 0.02 * swing
+    # Bounded: the symplectic energy error is O(h ω_max) of the oscillating energy, no secular growth
+    # (measured: 1.3 % of the swing energy at most, 0.13 % between the first and last second).
+    assert np.max(np.abs(e)) < 0.03 * swing
+    assert abs(e[-100:].mean() - e[:100].mean()) < 0.005 * swing
 
 
 def test_cloth_energy_decreases_monotonically_with_damping():
@@ -129,7 +130,8 @@ def test_cloth_energy_decreases_monotonically_with_damping():
         e.append(float(total_energy(model, st)))
     de = np.diff(e)
     # Dissipation per control step (drag 0.5/s on kinetic energy) exceeds the integrator's
-    # energy oscillation; checked at every sampled step.
+    # energy oscillation; checked at every sampled step. (With spring dashpots alone the sampled
+    # energy rose at 3 of 300 steps by < 1e-5 J: the O(h) oscillation of symplectic Euler.)
     assert np.all(de < 0), f"energy rose at steps {np.flatnonzero(de >= 0)}"
     assert e[-1] < e[0] - 0.5 * G * model.total_mass * 0.15
 
@@ -326,19 +328,26 @@ def test_tearing_keeps_mass_and_momentum():
     assert st.alive.sum() == model.n_springs - torn
 
 
-def hang(n, steps, tearing=None):
+def hang(n, steps):
     """The default cloth material at n×n, settled under gravity (a strong drag speeds settling and
-    does not change the equilibrium)."""
+    does not change the equilibrium). Returns the model, the state and the largest spring strain
+    seen at any control step."""
     model = build_grid_cloth(n, n)
-    sol = Solver(Scene(model, drag=3.0, tearing=tearing), dt=0.05)
+    sol = Solver(Scene(model, drag=3.0), dt=0.05)
     st = sol.make_state()
-    torn = sum(sol.step(st).torn[0] for _ in range(steps))
-    return model, st, torn
+    peak = 0.0
+    for _ in range(steps):
+        sol.step(st)
+        peak = max(peak, float(strain(model, st).max()))
+    return model, st, peak
 
 
 def test_resolution_independent_sag():
-    m16, s16, _ = hang(16, 40)
-    m32, s32, _ = hang(32, 40)
+    m16, s16, peak16 = hang(16, 40)
+    m32, s32, peak32 = hang(32, 40)
+    # The default strain threshold is far from the strains at rest at both resolutions (the corner
+    # supports concentrate strain, more so on the finer grid: measured 0.16 and 0.31).
+    assert max(peak16, peak32) < 0.5 * Tearing().max_strain
     # After 2 s the residual motion (< 2 cm/s) changes the sag by < 0.05 % (measured against 4 s).
     assert np.abs(s16.v).max() < 0.02 and np.abs(s32.v).max() < 0.02
     # Per-spring k is a 2-D modulus (N/m) and mass is lumped by area, so both grids discretise the
@@ -348,3 +357,30 @@ def test_resolution_independent_sag():
     drop32 = 1.0 - m32.mass @ s32.x[:, 2] / m32.total_mass
     assert drop16 == pytest.approx(drop32, rel=0.02)
     assert abs(s16.x[-16:, 2].mean() - s32.x[-32:, 2].mean()) < 0.02 * m16.height
+
+
+# Default Tearing (max_strain = 1.0) on the default 16×16 cloth hanging from its pin and handle.
+# Measured peaks without tearing (python -m cloth_env.bench.tearing): rest 0.17, gentle drags
+# ≤ 0.64, yank up at 3 m/s 1.20, 0.3 m over-stretch 1.27.
+DEFAULT_TEARING_CASES = [
+    ("rest", (0.0, 0.0, 0.0), 1.0, False),
+    ("drag toward the pin", (-0.2, 0.0, 0.0), 1.0, False),
+    ("drag up", (0.0, 0.0, 0.2), 1.0, False),
+    ("drag out of plane", (0.0, 0.2, 0.0), 1.0, False),
+    ("yank up at 3 m/s", (0.0, 0.0, 3.0), 0.1, True),
+    ("pull 0.3 m beyond the width", (0.1, 0.0, 0.0), 3.0, True),
+]
+
+
+@pytest.mark.parametrize("case,velocity,duration,tears", DEFAULT_TEARING_CASES,
+                         ids=[c[0] for c in DEFAULT_TEARING_CASES])
+def test_default_tearing_threshold(case, velocity, duration, tears):
+    model = build_grid_cloth()
+    sol = Solver(Scene(model, tearing=Tearing()), dt=0.05)
+    st = sol.make_state()
+    torn = sum(sol.step(st).torn[0] for _ in range(10))  # hang under gravity
+    assert torn == 0
+    for _ in range(round(duration / sol.dt)):
+        torn += sol.step(st, control=Control(handle_velocity=velocity)).torn[0]
+    torn += sum(sol.step(st).torn[0] for _ in range(10))  # and hold
+    assert (torn > 0) == tears, f"{case}: {torn} springs torn"

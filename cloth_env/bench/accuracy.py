@@ -1,7 +1,7 @@
 """Work-precision benchmark: error against run time for every integrator.
 
-Smooth scene: a horizontal cloth pinned at two corners swings down under gravity for T = 1 s (no
-contact, no tearing). Error = RMS particle-position distance to a converged reference (RK4 with
+Smooth scene: a cloth pinned at its two top corners swings down from 45° under gravity for
+T = 1 s (no contact, no tearing). Error = RMS particle-position distance to a converged reference (RK4 with
 a much smaller step; its own convergence is shown by halving that step), divided by the cloth
 width. Wall time = median over repeats of the whole T = 1 s run, JIT compile excluded (one
 warm-up run per integrator first). The observed order is the slope of log error against log h.
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import math
 import os
 import time
@@ -32,6 +33,17 @@ import numpy as np
 
 from cloth_env.sim import (INTEGRATORS, Control, Plane, Scene, Solver, Sphere, Tearing,
                            build_grid_cloth, max_strain)
+from cloth_env.sim._kernels.integrators import run_semi_implicit_generic
+
+# The solver's semi_implicit may run on a specialised grid kernel; this extra entry runs the same
+# method on the general-mesh kernels the other integrators use, to separate method from kernel.
+GENERIC = "semi_implicit (mesh kernels)"
+
+
+def register_generic() -> None:
+    """Add :data:`GENERIC` to the solver's registry (done by :func:`main` only, not on import)."""
+    INTEGRATORS.setdefault(GENERIC, dataclasses.replace(INTEGRATORS["semi_implicit"],
+                                                        driver=run_semi_implicit_generic))
 
 DT = 0.05  # control step (s): every run is a whole number of control steps
 T_END = 1.0
@@ -40,19 +52,35 @@ T_END = 1.0
 # bound of the default 16×16 cloth (semi-implicit h_max ≈ 8e-4 s, explicit Euler ≈ 1.1e-4 s).
 SWEEP = {
     "semi_implicit": (80, 160, 320, 640, 1280, 2560, 5120),
+    GENERIC: (80, 320, 1280, 5120),
     "explicit_euler": (640, 1280, 2560, 5120),
     "verlet": (80, 160, 320, 640, 1280),
     "rk4": (40, 80, 160, 320),
     "implicit_euler": (2, 4, 8, 16, 32, 64, 128, 256, 512, 1024),
     "xpbd": (5, 10, 20, 40, 80, 160, 320, 640, 1280),
 }
+# Small cloth (5×5, ω_max ≈ 590 rad/s), T = 0.5 s: here every method reaches its asymptotic
+# range. On the 16×16 cloth the first-order non-symplectic methods (forward/backward Euler,
+# XPBD) stay pre-asymptotic over the sweep: they change the amplitude of the lightly damped
+# stretch modes at a rate ≈ h·ω²/2, which is small only for h ≪ 1e-5 s.
+ORDER_SWEEP = {
+    "semi_implicit": (20, 40, 80),
+    "explicit_euler": (640, 1280, 2560),
+    "verlet": (20, 40, 80),
+    "rk4": (20, 40, 80),
+    "implicit_euler": (160, 320, 640),
+    "xpbd": (160, 320, 640),
+}
 REF_SUBSTEPS = 2000  # reference: RK4, h = 2.5e-5 s; checked against 1000 (h = 5e-5 s)
 
 
 def smooth_scene(rows: int = 16, cols: int = 16) -> Scene:
-    """Horizontal cloth at z = 1 m pinned at its two ``top`` corners, released from rest."""
+    """Cloth pinned along its top corners, released from rest 45° out of the vertical: it swings
+    about its top edge like a pendulum, in tension (a cloth released flat would buckle, and
+    buckling amplifies differences between runs so that pointwise errors stop converging)."""
+    s = math.sqrt(0.5)
     model = build_grid_cloth(rows, cols, origin=(0.0, 0.0, 1.0), u_axis=(1.0, 0.0, 0.0),
-                             v_axis=(0.0, 1.0, 0.0), pinned=("top_left", "top_right"), handle=None)
+                             v_axis=(0.0, s, -s), pinned=("top_left", "top_right"), handle=None)
     return Scene(model)
 
 
@@ -137,15 +165,28 @@ def orders(points, ref_check: float, n_fit: int = 3) -> dict[str, float]:
 
 
 def time_for_error(points, name: str, target: float) -> float:
-    """Wall time the integrator needs for ``target`` error (log-log interpolation; nan if the
-    sweep does not bracket it)."""
+    """Wall time the integrator needs for an error ≤ ``target``: log-log interpolation between
+    the runs that bracket it; the cheapest run if every run is already below it (a method
+    that cannot take larger stable steps gets no credit for it); nan if none reaches it."""
     pts = sorted((p for p in points if p.integrator == name), key=lambda p: p.error)
+    if target < pts[0].error:
+        return math.nan
+    if target >= pts[-1].error:
+        return min(p.seconds for p in pts)
     errs = np.log([p.error for p in pts])
     secs = np.log([p.seconds for p in pts])
-    lt = math.log(target)
-    if not (errs[0] <= lt <= errs[-1]):
-        return math.nan
-    return float(np.exp(np.interp(lt, errs, secs)))
+    return float(np.exp(np.interp(math.log(target), errs, secs)))
+
+
+def small_cloth_orders(t_end: float = 0.5) -> dict[str, tuple[float, list[float]]]:
+    """Fitted order per integrator on the 5×5 smooth scene (reference RK4, h = 6.25e-5 s)."""
+    scene = smooth_scene(5, 5)
+    x_ref = simulate(scene, "rk4", 800, t_end)[0].x
+    out = {}
+    for name, subs in ORDER_SWEEP.items():
+        errs = [rms_error(simulate(scene, name, n, t_end)[0].x, x_ref, scene.model.width) for n in subs]
+        out[name] = (fit_order([DT / n for n in subs], errs), errs)
+    return out
 
 
 def drag_quantities(scene: Scene, state) -> dict[str, float]:
@@ -165,6 +206,7 @@ def drag_comparison(scene: Scene, sweep: dict, ref_substeps: int, t_end: float, 
                  seconds=math.nan, **drag_quantities(scene, ref))]
     log(f"drag scene reference: {rows[0]}")
     for name, subs in sweep.items():
+        simulate(scene, name, subs[0], DT, drag_control)  # warm-up for this scene's signature
         for n in subs:
             st, sec = simulate(scene, name, n, t_end, drag_control)
             q = drag_quantities(scene, st)
@@ -201,6 +243,7 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    register_generic()
     if args.quick:
         rows = cols = 8
         sweep = {k: v[:3] if k not in ("implicit_euler", "xpbd") else v[-3:] for k, v in SWEEP.items()}
@@ -239,14 +282,19 @@ def main(argv=None) -> None:
              "|---|---|---|---|---|"]
     for p in points:
         lines.append(f"| {p.integrator} | {p.h:.3g} | {p.substeps} | {p.error:.2e} | {p.seconds * 1e3:.1f} |")
-    lines += ["", "| integrator | fitted order (3 smallest h) | expected |", "|---|---|---|"]
+    small = small_cloth_orders()
+    lines += ["", f"| integrator | fitted order, {rows}×{cols} (3 smallest h) | fitted order, 5×5, "
+              "T = 0.5 s (h range) | expected |", "|---|---|---|---|"]
     for name, o in fitted.items():
-        lines.append(f"| {name} | {o:.2f} | {INTEGRATORS[name].order} |")
+        subs = ORDER_SWEEP.get(name)
+        cell = f"{small[name][0]:.2f} ({DT / subs[0]:.2g}–{DT / subs[-1]:.2g} s)" if subs else "—"
+        lines.append(f"| {name} | {o:.2f} | {cell} | {INTEGRATORS[name].order} |")
     lines += ["", "Time to reach a given error, relative to semi-implicit Euler (< 1 = faster; "
-              "nan = outside the swept range):", "",
+              "nan = no run that accurate; a method whose coarsest stable run is already more "
+              "accurate is charged that run's time):", "",
               "| target error | " + " | ".join(sweep) + " |", "|---" * (len(sweep) + 1) + "|"]
     base_errs = sorted(p.error for p in points if p.integrator == base)
-    for target in np.geomspace(base_errs[0], base_errs[-1], 5):
+    for target in np.geomspace(base_errs[0], base_errs[-1], 6):
         t0 = time_for_error(points, base, target)
         cells = [f"{time_for_error(points, n, target) / t0:.2f}" for n in sweep]
         lines.append(f"| {target:.1e} (semi-implicit: {t0 * 1e3:.1f} ms) | " + " | ".join(cells) + " |")

@@ -48,7 +48,16 @@ class _NoAliasCompiler(CompilerBase):
         return [pm]
 
 
-njit_noalias = numba.njit(pipeline_class=_NoAliasCompiler, **_FLAGS)
+# Fused multiply-add only ("contract"): one rounding instead of two, no reassociation.
+_FAST = dict(_FLAGS, fastmath={"contract"})
+
+# Kernels only ever called from other kernels: no Python/C wrappers to compile (shorter cold start).
+_INTERNAL = dict(no_cpython_wrapper=True, no_cfunc_wrapper=True)
+
+njit_noalias = numba.njit(pipeline_class=_NoAliasCompiler, **_INTERNAL, **_FAST)
 """Serial kernel whose array arguments never overlap: LLVM may then vectorise its loops without
 a ``prange`` region (≈1 µs per region, ≈10 µs with 2 busy threads). Callers must pass distinct,
 non-overlapping arrays; the kernels that use it only receive buffers the solver allocated."""
+
+njit_fma = numba.njit(**_INTERNAL, **_FAST)
+"""Device helper of the ``njit_noalias`` kernels (same floating-point flags)."""

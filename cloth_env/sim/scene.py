@@ -43,10 +43,12 @@ class Tearing:
     The default tears a spring stretched to twice its rest length. Strain, not force, is the
     default criterion because it keeps its meaning across resolutions: for a given membrane
     tension a spring's force scales with the grid spacing h, so a force threshold tuned at 16×16
-    tears at half the tension at 32×32. Measured on the default cloth (16×16 and 32×32, hanging
-    from its top corners; ``python -m cloth_env.bench.tearing``): largest strain 0.16 / 0.31 at
-    rest, at most 0.64 / 0.74 while dragging the handle at 0.2 m/s; a 3 m/s vertical yank or
-    pulling the handle 0.3 m beyond the cloth's width tears it.
+    tears at half the tension at 32×32. (Near a pin or the handle, a point load, strain still
+    concentrates more on a finer grid.) Measured on the default cloth at 16×16 / 32×32, hanging
+    from its top corners (``python -m cloth_env.bench.tearing``): largest strain 0.17 / 0.32 at
+    rest and at most 0.64 / 0.74 while dragging the handle at 0.2 m/s — no tearing; a 3 m/s
+    upward yank (1.20 / 1.82), a 5 m/s sideways one, or pulling the handle 0.3 m beyond the
+    cloth's width (1.27 / 1.98) tears it. A 3 m/s sideways yank (0.52 / 0.85) does not.
     """
 
     max_force: float | None = None

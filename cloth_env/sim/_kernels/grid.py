@@ -22,7 +22,7 @@ import math
 import numba
 import numpy as np
 
-from .._jit import njit, njit_noalias, njit_parallel, prange
+from .._jit import njit, njit_fma, njit_noalias, njit_parallel, prange
 from .collide import collide_point
 
 # (row, column) step of each slot's spring; same order as the families in ``build_grid_cloth``.
@@ -30,7 +30,7 @@ DIRECTIONS = ((0, 1), (1, 0), (1, 1), (1, -1), (0, 2), (2, 0))
 PAD_ROWS = 2
 
 
-@njit
+@njit_fma
 def _slot(i, q, x, y, z, vx, vy, vz, rest, k, nu, alive, g, max_force, max_strain):
     dx = x[q] - x[i]
     dy = y[q] - y[i]
@@ -68,7 +68,7 @@ def _springs(lo, hi, cols, x, y, z, vx, vy, vz, rest, k, nu, alive, g, max_force
               max_strain)
 
 
-@njit
+@njit_fma
 def _gather(i, x, g, cols):
     """Spring force component on particle ``i``: ``+g·d`` of its own slots, ``-g·d`` of the slots
     that end at it (``d`` from the first end to the second)."""
@@ -133,53 +133,17 @@ def _collide(lo, hi, x, y, z, vx, vy, vz, inv_mass, planes, spheres, capsules, b
 
 
 @njit
-def _substep(b0, b1, block, first, n_real, cols, h, x, v, xn, vn, rest, k, nu, alive, g, mass,
-             inv_mass, gravity, drag, wind, planes, spheres, capsules, boxes, max_force, max_strain):
-    """One substep of cloths ``b0..b1``: state ``(x, v)`` → ``(xn, vn)``."""
+def _copy_in(b0, b1, block, first, n_real, n_springs, x, v, alive, xs, vs, alive_slots, slot_dir,
+             slot_idx):
     for b in range(b0, b1):
-        lo = b * block + first
-        _springs(lo, lo + n_real, cols, x[0], x[1], x[2], v[0], v[1], v[2], rest, k, nu, alive, g,
-                 max_force, max_strain)
-    for b in range(b0, b1):
-        lo = b * block + first
-        _update(lo, lo + n_real, cols, x[0], x[1], x[2], v[0], v[1], v[2], g, mass, inv_mass, gravity,
-                h, drag, wind, b, xn[0], xn[1], xn[2], vn[0], vn[1], vn[2])
-        _collide(lo, lo + n_real, xn[0], xn[1], xn[2], vn[0], vn[1], vn[2], inv_mass, planes, spheres,
-                 capsules, boxes)
-
-
-@njit_parallel
-def run_semi_implicit_grid(n_sub, h, x, v, alive, groups, block, first, cols, slot_dir, slot_idx,
-                           xa, va, xb, vb, rest, k, nu, alive_slots, g, mass, inv_mass, gravity,
-                           drag, wind, planes, spheres, capsules, boxes, max_force, max_strain):
-    """All substeps of one control step for a batch of grid cloths, one thread per group of
-    cloths (``groups`` holds the first cloth of each group and the end). ``x, v`` (AoS, all
-    cloths) and ``alive`` (model spring order) are copied into the stencil layout and back."""
-    n_real = x.shape[0] // (groups[-1])
-    n_springs = alive.shape[0] // (groups[-1])
-    for gi in prange(groups.shape[0] - 1):
-        b0 = groups[gi]
-        b1 = groups[gi + 1]
-        for b in range(b0, b1):
-            for p in range(n_real):
-                i = b * block + first + p
-                q = b * n_real + p
-                for c in range(3):
-                    xa[c][i] = x[q, c]
-                    va[c][i] = v[q, c]
-            for s in range(n_springs):
-                alive_slots[slot_dir[s]][b * block + slot_idx[s]] = alive[b * n_springs + s]
-        # Swapping the buffers here (not choosing them inside the passes) keeps the passes
-        # vectorised.
-        xs, vs, xn, vn = xa, va, xb, vb
-        for _ in range(n_sub):
-            _substep(b0, b1, block, first, n_real, cols, h, xs, vs, xn, vn, rest, k, nu, alive_slots, g,
-                     mass, inv_mass, gravity, drag, wind, planes, spheres, capsules, boxes, max_force,
-                     max_strain)
-            xs, xn = xn, xs
-            vs, vn = vn, vs
-        _copy_out(b0, b1, block, first, n_real, n_springs, x, v, alive, xs, vs, alive_slots, slot_dir,
-                  slot_idx)
+        for p in range(n_real):
+            i = b * block + first + p
+            q = b * n_real + p
+            for c in range(3):
+                xs[c][i] = x[q, c]
+                vs[c][i] = v[q, c]
+        for s in range(n_springs):
+            alive_slots[slot_dir[s]][b * block + slot_idx[s]] = alive[b * n_springs + s]
 
 
 @njit
@@ -194,6 +158,53 @@ def _copy_out(b0, b1, block, first, n_real, n_springs, x, v, alive, xs, vs, aliv
                 v[q, c] = vs[c][i]
         for s in range(n_springs):
             alive[b * n_springs + s] = alive_slots[slot_dir[s]][b * block + slot_idx[s]]
+
+
+@njit
+def run_semi_implicit_grid(b0, b1, n_sub, h, x, v, alive, block, first, cols, slot_dir, slot_idx,
+                           xa, va, xb, vb, rest, k, nu, alive_slots, g, mass, inv_mass, gravity,
+                           drag, wind, planes, spheres, capsules, boxes, max_force, max_strain):
+    """All substeps of one control step for cloths ``b0..b1`` of a batch of grid cloths.
+
+    ``x, v`` (AoS, all cloths) and ``alive`` (model spring order) are copied into the stencil
+    layout and back; only these cloths' parts of the arrays and buffers are touched, so groups of
+    cloths can run concurrently.
+    """
+    n_springs = slot_idx.shape[0]
+    n_real = x.shape[0] // (alive.shape[0] // n_springs)  # particles per cloth
+    _copy_in(b0, b1, block, first, n_real, n_springs, x, v, alive, xa, va, alive_slots, slot_dir,
+             slot_idx)
+    # Swapping the buffers here (not choosing them inside the passes) keeps the passes vectorised.
+    xs, vs, xn, vn = xa, va, xb, vb
+    for _ in range(n_sub):
+        for b in range(b0, b1):
+            lo = b * block + first
+            _springs(lo, lo + n_real, cols, xs[0], xs[1], xs[2], vs[0], vs[1], vs[2], rest, k, nu,
+                     alive_slots, g, max_force, max_strain)
+        for b in range(b0, b1):
+            lo = b * block + first
+            _update(lo, lo + n_real, cols, xs[0], xs[1], xs[2], vs[0], vs[1], vs[2], g, mass, inv_mass,
+                    gravity, h, drag, wind, b, xn[0], xn[1], xn[2], vn[0], vn[1], vn[2])
+            _collide(lo, lo + n_real, xn[0], xn[1], xn[2], vn[0], vn[1], vn[2], inv_mass, planes,
+                     spheres, capsules, boxes)
+        xs, xn = xn, xs
+        vs, vn = vn, vs
+    _copy_out(b0, b1, block, first, n_real, n_springs, x, v, alive, xs, vs, alive_slots, slot_dir,
+              slot_idx)
+
+
+@njit_parallel
+def run_semi_implicit_grid_batch(groups, n_sub, h, x, v, alive, block, first, cols, slot_dir,
+                                 slot_idx, xa, va, xb, vb, rest, k, nu, alive_slots, g, mass, inv_mass,
+                                 gravity, drag, wind, planes, spheres, capsules, boxes, max_force,
+                                 max_strain):
+    """One thread per group of cloths (``groups``: first cloth of each group, then the batch
+    size); cloths are independent, so the groups never synchronise within a control step."""
+    for gi in prange(groups.shape[0] - 1):
+        run_semi_implicit_grid(groups[gi], groups[gi + 1], n_sub, h, x, v, alive, block, first, cols,
+                               slot_dir, slot_idx, xa, va, xb, vb, rest, k, nu, alive_slots, g, mass,
+                               inv_mass, gravity, drag, wind, planes, spheres, capsules, boxes,
+                               max_force, max_strain)
 
 
 class GridLayout:
@@ -255,9 +266,12 @@ class GridLayout:
     def run(self, n_sub, h, x, v, alive, gravity, drag, wind, planes, spheres, capsules, boxes,
             max_force, max_strain) -> None:
         """Advance ``x, v`` (``(batch·n, 3)``) and ``alive`` (``(batch·n_springs,)``) in place."""
+        args = (n_sub, h, x, v, alive, self.block, self.first, self.cols, self.slot_dir, self.slot_idx,
+                self.xa, self.va, self.xb, self.vb, self.rest, self.k, self.nu, self.alive, self.g,
+                self.mass, self.inv_mass, gravity, drag, wind, planes, spheres, capsules, boxes,
+                max_force, max_strain)
         groups = self.groups(numba.get_num_threads())
-        run_semi_implicit_grid(n_sub, h, x, v, alive, groups, self.block, self.first,
-                               self.cols, self.slot_dir, self.slot_idx, self.xa, self.va, self.xb,
-                               self.vb, self.rest, self.k, self.nu, self.alive, self.g, self.mass,
-                               self.inv_mass, gravity, drag, wind, planes, spheres, capsules, boxes,
-                               max_force, max_strain)
+        if groups.shape[0] == 2:  # one group: no parallel region (and no parallel compile)
+            run_semi_implicit_grid(0, self.batch, *args)
+        else:
+            run_semi_implicit_grid_batch(groups, *args)

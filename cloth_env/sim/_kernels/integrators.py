@@ -540,3 +540,28 @@ def rk4_limit(omega: float, c: float) -> float:
 
 def unconditional(omega: float, c: float) -> float:
     return math.inf
+
+
+@njit
+def run_semi_implicit_generic(n_sub, dt, x, v, alive, si, sj, rest, k, nu, fs, inc, inc_sign, mass,
+                              inv_mass, gravity, drag, wind, n_per, planes, spheres, capsules, boxes,
+                              max_force, max_strain):
+    """The report's semi-implicit Euler on the general-mesh kernels, like the drivers above.
+
+    Not registered: the solver's "semi_implicit" may take a specialised grid path, and the
+    accuracy benchmark uses this one to separate the method's cost from the kernel's.
+    """
+    a = np.empty_like(v)
+    for _ in range(n_sub):
+        spring_forces(x, v, alive, si, sj, rest, k, nu, fs, max_force, max_strain)
+        accelerations(v, fs, inc, inc_sign, mass, inv_mass, gravity, drag, wind, n_per, a)
+        _semi_implicit_update(x, v, a, dt)
+        _contacts(x, v, inv_mass, planes, spheres, capsules, boxes)
+
+
+@njit_parallel
+def _semi_implicit_update(x, v, a, h):
+    for p in prange(x.shape[0]):
+        for d in range(3):
+            v[p, d] += h * a[p, d]
+            x[p, d] += h * v[p, d]

@@ -1,0 +1,158 @@
+"""Soak run of the environment: many seeds, scenes and action sequences, nothing may go wrong.
+
+For each scene (default, stiff, heavy tearing) and each policy (uniform random, and adversarial:
+full-magnitude bang-bang that flips every step, holds a random corner of the action box for a
+few steps, or yanks in one direction until the episode ends) the command steps the env and
+counts, over all steps:
+
+* observations that are non-finite or outside ``observation_space``,
+* rewards that are non-finite,
+* episodes that ended because the simulation became non-finite (``info`` says so),
+
+and prints the process memory (resident set size) after warm-up and at the end. All counts but
+the last must be 0; memory must not grow with the number of episodes.
+
+    python -m cloth_env.bench.soak                       # 10⁶ env steps
+    python -m cloth_env.bench.soak --steps 20000         # a short check
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+ENV_ID = "cloth_env:ClothDrag-v0"
+
+# Env constructor arguments per scene (the env's own names; see cloth_env/envs).
+SCENES = {
+    "default": {},
+    "stiff": {"stiffness": 1e4},
+    "heavy tearing": {"tear_force": 0.5},
+}
+
+POLICIES = ("random", "bang-bang", "corner-hold", "yank")
+
+
+def rss_mb() -> float:
+    """Current resident set size (MB), from /proc (Linux), else the peak from getrusage."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def make_policy(kind: str, space, rng: np.random.Generator):
+    """A function step_index -> action; adversarial kinds use the extremes of the action box."""
+    lo, hi = space.low.astype(np.float64), space.high.astype(np.float64)
+    if kind == "random":
+        return lambda i: rng.uniform(lo, hi).astype(space.dtype)
+    if kind == "bang-bang":
+        sign = rng.choice([-1.0, 1.0], size=lo.shape)
+        return lambda i: np.where(sign * (-1) ** i > 0, hi, lo).astype(space.dtype)
+    if kind == "corner-hold":
+        hold = int(rng.integers(2, 10))
+        corners = rng.choice([0, 1], size=(1000,) + lo.shape)
+        return lambda i: np.where(corners[(i // hold) % 1000] > 0, hi, lo).astype(space.dtype)
+    if kind == "yank":
+        corner = np.where(rng.choice([0, 1], size=lo.shape) > 0, hi, lo).astype(space.dtype)
+        return lambda i: corner
+    raise ValueError(f"policy must be one of {POLICIES}, got {kind!r}")
+
+
+def diverged(info: dict) -> bool:
+    """Whether the env reports that the episode ended because the state became non-finite."""
+    for key in ("diverged", "nonfinite", "unstable"):
+        if info.get(key):
+            return True
+    reason = str(info.get("termination_reason", info.get("terminated_by", ""))).lower()
+    return any(w in reason for w in ("diverg", "nonfinite", "non-finite", "nan", "unstab"))
+
+
+def _check_obs(env, obs, counts: dict) -> None:
+    if not np.all(np.isfinite(obs)):
+        counts["bad_obs"] += 1
+    if not env.observation_space.contains(obs):
+        counts["out_of_space"] += 1
+
+
+def soak(steps: int, scenes: dict, seed0: int = 0, log=print) -> dict:
+    import gymnasium as gym
+
+    per = max(1, steps // (len(scenes) * len(POLICIES)))
+    totals = dict(steps=0, episodes=0, bad_obs=0, out_of_space=0, bad_reward=0, diverged=0)
+    per_scene = {}
+    envs = {name: gym.make(ENV_ID, **kw) for name, kw in scenes.items()}
+    for env in envs.values():  # warm-up: JIT compile / cache load before the memory baseline
+        env.reset(seed=seed0)
+        env.step(env.action_space.sample())
+    mem0 = rss_mb()
+    t0 = time.perf_counter()
+    seed = seed0
+    for name, env in envs.items():
+        counts = dict(steps=0, episodes=0, bad_obs=0, out_of_space=0, bad_reward=0, diverged=0)
+        for kind in POLICIES:
+            done_steps = 0
+            while done_steps < per:
+                seed += 1
+                rng = np.random.default_rng(seed)
+                obs, info = env.reset(seed=seed)
+                policy = make_policy(kind, env.action_space, rng)
+                i = 0
+                while True:
+                    _check_obs(env, obs, counts)
+                    obs, reward, terminated, truncated, info = env.step(policy(i))
+                    i += 1
+                    done_steps += 1
+                    counts["steps"] += 1
+                    if not np.isfinite(reward):
+                        counts["bad_reward"] += 1
+                    if terminated or truncated or done_steps >= per:
+                        _check_obs(env, obs, counts)
+                        counts["episodes"] += 1
+                        counts["diverged"] += int(terminated and diverged(info))
+                        break
+            log(f"  {name:14s} {kind:12s} {counts['steps']:9d} steps  {counts['episodes']:6d} episodes  "
+                f"{time.perf_counter() - t0:7.0f} s  RSS {rss_mb():.0f} MB")
+        per_scene[name] = counts
+        for k in totals:
+            totals[k] += counts[k]
+    for env in envs.values():
+        env.close()
+    return dict(totals=totals, per_scene=per_scene, rss_start_mb=mem0, rss_end_mb=rss_mb(),
+                seconds=time.perf_counter() - t0)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--steps", type=int, default=1_000_000, help="total env steps over all scenes")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scenes", type=str, default=None,
+                    help='JSON {"name": {env kwargs}} replacing the built-in scenes')
+    args = ap.parse_args(argv)
+    scenes = json.loads(args.scenes) if args.scenes else SCENES
+    r = soak(args.steps, scenes, args.seed)
+    t = r["totals"]
+    print(f"\nsoak: {t['steps']} env steps, {t['episodes']} episodes, {r['seconds']:.0f} s "
+          f"({t['steps'] / r['seconds']:.0f} steps/s)")
+    print("| scene | steps | episodes | non-finite obs | obs out of space | non-finite rewards | "
+          "episodes ended by instability |")
+    print("|---|---|---|---|---|---|---|")
+    for name, c in r["per_scene"].items():
+        print(f"| {name} | {c['steps']} | {c['episodes']} | {c['bad_obs']} | {c['out_of_space']} | "
+              f"{c['bad_reward']} | {c['diverged']} |")
+    print(f"process RSS after warm-up {r['rss_start_mb']:.0f} MB, at the end {r['rss_end_mb']:.0f} MB")
+    bad = t["bad_obs"] + t["out_of_space"] + t["bad_reward"]
+    raise SystemExit(1 if bad else 0)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,269 @@
+"""``ClothDrag-v0``: drag a hanging cloth by one corner until it drapes over a sphere."""
+
+from __future__ import annotations
+
+import numpy as np
+import gymnasium as gym
+from gymnasium import spaces
+
+from ..sim import Control
+from ..sim.state import ClothState
+from . import task
+from .task import TaskConfig
+
+
+class ClothDragEnv(gym.Env):
+    """
+    ## Description
+    A 16 × 16 mass-spring cloth (0.5 m × 0.5 m, 0.1 kg) hangs in the x–z plane from its two top
+    corners, as in the lab report: the top-left corner is pinned at (0, 0, 0.5) m, the top-right
+    corner is the *handle* that the agent moves. Its bottom edge rests on the ground (z = 0). A
+    sphere (centre (0.25, 0.22, 0.12) m, radius 0.12 m) sits on the ground in front of the cloth.
+    The goal is to drape the cloth over the sphere without tearing it. Springs tear when their
+    force exceeds ``max_force`` (2.2 N): pulling the handle too far from the pin or landing the
+    cloth too fast on the sphere tears it. Physics: :mod:`cloth_env.sim` (semi-implicit Euler,
+    substeps chosen from the stability bound), one control step = ``dt`` = 0.05 s (20 Hz).
+
+    ## Action Space
+    ``Box(-1, 1, (3,), float32)``: the handle's velocity for the whole control step, as a fraction
+    of ``max_handle_speed`` (2 m/s) along x, y, z. Out-of-range actions are clipped to [-1, 1]; a
+    NaN/inf action raises ``ValueError``. The velocity is then clipped per axis so that the handle
+    stays inside the workspace box ``workspace_low``–``workspace_high`` (default
+    [-0.25, 0.75] × [-0.25, 0.75] × [0.02, 0.9] m; the handle cannot go below the ground). The
+    handle is kinematic: it follows the command exactly, even through the sphere.
+
+    | index | action            | unit                     |
+    |-------|-------------------|--------------------------|
+    | 0     | handle velocity x | × max_handle_speed (m/s) |
+    | 1     | handle velocity y | × max_handle_speed (m/s) |
+    | 2     | handle velocity z | × max_handle_speed (m/s) |
+
+    ## Observation Space
+    ``Box(float32, (rows·cols·3,))``: particle positions (m), particle ``p = r·cols + c`` (row 0 =
+    top edge, column 0 = pinned side) at indices ``3p, 3p+1, 3p+2`` (x, y, z). Bounds: workspace ±
+    1 m in x, y (more than the cloth diagonal), [-0.01, 1.9] m in z; values are clipped to the
+    bounds, which only a fragment torn off the cloth could reach. Options append:
+
+    | option                  | extra entries | content                    | bounds (clipped) |
+    |-------------------------|---------------|----------------------------|------------------|
+    | ``observe_velocities``  | rows·cols·3   | particle velocities (m/s)  | ±50 m/s          |
+    | ``observe_sphere``      | 3             | sphere centre (m)          | centre ± 1 mm    |
+
+    ## Rewards
+    The *target drape* ``x*`` is the cloth configuration that the scripted controller
+    (:func:`cloth_env.envs.task.scripted_waypoints`: lift the handle, swing it over the sphere,
+    lower it in front, at 0.25 m/s) produces in this same scene from the nominal start after
+    ``reference_steps`` = 150 steps. It is computed by the simulator once per configuration
+    (memoised), so it is reachable without tearing. With ``D = mean_p |x_p - x*_p|`` (m):
+
+    | term (``info`` key) | value                                  | range          |
+    |---------------------|----------------------------------------|----------------|
+    | ``reward_drape``    | ``exp(-D / drape_scale)``, scale 0.05 m | (0, 1]         |
+    | ``reward_tear``     | ``-tear_penalty × springs torn this step`` (1 per spring) | ≤ 0 |
+
+    ``reward = reward_drape + reward_tear`` exactly. The hanging start scores ≈ 0.01 per step, the
+    scripted drape ≈ 1. ``info`` also holds: ``drape_distance`` D (m), ``drape_score``,
+    ``coverage`` (fraction of the sphere's upper 60° cap with cloth within 0.75 grid spacings of
+    its surface), ``max_strain`` (largest spring strain), ``torn`` (springs torn this step),
+    ``torn_total``, ``destroyed``, ``is_success`` (D ≤ ``success_distance`` = 0.03 m and not
+    destroyed), ``instability``, ``substeps``.
+
+    ## Starting State
+    The flat cloth settles for 1 s under gravity (computed once per configuration). Each reset
+    then adds Gaussian velocity noise (σ = ``start_velocity_noise`` = 0.02 m/s) to the free
+    particles and moves the handle, over 5 control steps, by an offset ~ U(-0.02, 0.02)³ m. Both
+    are drawn from ``self.np_random`` only; ``reset(options={"handle_offset": (3,),
+    "velocity_noise": (rows·cols, 3)})`` sets them exactly (either may be given alone).
+    ``get_state()`` / ``set_state()`` on the unwrapped env save and restore everything the
+    dynamics depend on (cloth state, step counter, totals, gust, RNG state).
+
+    ## Episode End
+    * Termination: the cloth is *destroyed* (more than ``destroy_fraction`` = 5 % of its springs
+      torn, or every spring at the handle torn so the agent no longer holds it); the simulation
+      became non-finite (``info["instability"] = True``; the last finite observation and a finite
+      reward are returned); success, only if ``terminate_on_success=True`` (default False: the
+      agent is paid for holding the drape until truncation).
+    * Truncation: ``max_episode_steps`` = 150 (7.5 s) through the registration's ``TimeLimit``.
+
+    ## Arguments
+    ``gym.make("ClothDrag-v0", render_mode=None, **kwargs)``; every field of
+    :class:`~cloth_env.envs.task.TaskConfig` is a keyword (grid ``rows``/``cols``, ``size``,
+    ``mass``, ``pin_height``, spring ``stiffness``/``damping`` per family, ``sphere_center``,
+    ``sphere_radius``, ``friction``, tearing ``max_force``, ``drag``, ``wind``/``gust_std``/
+    ``gust_tau``, ``dt``, ``substeps``, ``integrator``, ``max_handle_speed``, workspace, start
+    noise, reward weights), plus ``observe_velocities``, ``observe_sphere``,
+    ``terminate_on_success``, ``render_size`` (W, H pixels) and ``target`` (an (N, 3) array that
+    replaces the scripted target drape).
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    def __init__(self, render_mode: str | None = None, *, observe_velocities: bool = False,
+                 observe_sphere: bool = False, terminate_on_success: bool = False,
+                 render_size: tuple[int, int] = (480, 360), target=None, **kwargs) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                             f"got {render_mode!r}")
+        self.cfg = cfg = TaskConfig.from_kwargs(**kwargs)
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / cfg.dt))}
+        self.observe_velocities = bool(observe_velocities)
+        self.observe_sphere = bool(observe_sphere)
+        self.terminate_on_success = bool(terminate_on_success)
+        size = tuple(int(v) for v in np.asarray(render_size).reshape(-1))
+        if len(size) != 2 or min(size) < 16 or max(size) > 4096:
+            raise ValueError(f"render_size must be (width, height) in [16, 4096] pixels, got {render_size!r}")
+        self._size = size
+        self.scene = task.build_scene(cfg)
+        self.solver = task.make_solver(cfg, self.scene)
+        self.model = m = self.scene.model
+        if target is None:
+            self.target = task.reference_drape(cfg)
+        else:
+            self.target = np.array(target, dtype=np.float64)
+            if self.target.shape != (m.n_particles, 3) or not np.all(np.isfinite(self.target)):
+                raise ValueError(f"target must be a finite array of shape ({m.n_particles}, 3)")
+        self._handle_mask = task.handle_springs(m.springs, m.handle)
+        self._directions = task.cap_directions()
+        self._sphere = np.asarray(cfg.sphere_center)
+
+        self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        low, high = task.observation_bounds(cfg, self.observe_velocities, self.observe_sphere)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self._obs_low, self._obs_high = low.astype(np.float64), high.astype(np.float64)
+
+        self.state: ClothState = task.settled_state(cfg)
+        self._steps = 0
+        self._torn_total = 0
+        self._gust = np.zeros(3)
+        self._dead = False
+        self._last_obs = self._observe()
+        self._last_metrics = self._metrics(0)
+        self._renderer = None
+
+    # -- Gymnasium API ------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = sorted(set(options) - {"handle_offset", "velocity_noise"})
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; allowed: handle_offset, velocity_noise")
+        cfg, n = self.cfg, self.model.n_particles
+        a = cfg.start_offset
+        if "handle_offset" in options:
+            offset = np.asarray(options["handle_offset"], dtype=np.float64)
+            if offset.shape != (3,) or not np.all(np.isfinite(offset)) or np.any(np.abs(offset) > 0.1):
+                raise ValueError("options['handle_offset'] must be 3 finite values in [-0.1, 0.1] m")
+        else:
+            offset = self.np_random.uniform(-a, a, 3)
+        if "velocity_noise" in options:
+            noise = np.asarray(options["velocity_noise"], dtype=np.float64)
+            if noise.shape != (n, 3) or not np.all(np.isfinite(noise)):
+                raise ValueError(f"options['velocity_noise'] must be a finite ({n}, 3) array (m/s)")
+        else:
+            noise = self.np_random.normal(0.0, cfg.start_velocity_noise, (n, 3))
+        self.state = task.start_state(cfg, self.solver, offset, noise)
+        self._steps = 0
+        self._torn_total = 0
+        self._gust = np.zeros(3)
+        self._dead = False
+        obs = self._last_obs = self._observe()
+        metrics = self._last_metrics = self._metrics(0)
+        info = self._info(metrics, 0, instability=False)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (3,):
+            raise ValueError(f"action must have shape (3,), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite (no NaN/inf), got {action!r}")
+        cfg, h = self.cfg, self.model.handle
+        if self._dead:  # stepping past an instability: nothing left to simulate
+            return self._unstable()
+        velocity = task.action_to_velocity(a, self.state.x[h], cfg)
+        wind = None
+        if cfg.wind is not None:
+            if cfg.gust_std > 0:
+                self._gust = task.gust_step(self._gust, self.np_random.standard_normal(3), cfg)
+            wind = np.asarray(cfg.wind) + self._gust
+        info = self.solver.step(self.state, control=Control(handle_velocity=velocity, wind=wind))
+        self._steps += 1
+        if not info.finite[0]:
+            self._dead = True
+            return self._unstable()
+        torn = int(info.torn[0])
+        self._torn_total += torn
+        metrics = self._last_metrics = self._metrics(torn)
+        obs = self._last_obs = self._observe()
+        terminated = bool(metrics["destroyed"]) or (self.terminate_on_success and bool(metrics["is_success"]))
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(metrics["reward"]), terminated, False, self._info(metrics, torn, False)
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self._renderer is None:
+            from .render import ClothRenderer
+            self._renderer = ClothRenderer(self.model, self.cfg, mode=self.render_mode,
+                                           size=self._size, fps=self.metadata["render_fps"])
+        return self._renderer.draw(self.state.x, self.state.alive)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -- state ----------------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """Everything the dynamics depend on, as a picklable dict of copies."""
+        return {"cloth": self.state.to_dict(), "steps": self._steps, "torn_total": self._torn_total,
+                "gust": self._gust.copy(), "dead": self._dead, "last_obs": self._last_obs.copy(),
+                "rng": self.np_random.bit_generator.state}
+
+    def set_state(self, s: dict) -> None:
+        try:
+            cloth = ClothState.from_dict(s["cloth"])
+            steps, torn, gust, dead, last = (s["steps"], s["torn_total"], s["gust"], s["dead"], s["last_obs"])
+            last_metrics = dict(s["last_metrics"])
+            rng = s["rng"]
+        except (KeyError, TypeError) as e:
+            raise ValueError(f"state must come from get_state(); problem: {e!r}") from None
+        if cloth.x.shape != self.state.x.shape or cloth.alive.shape != self.state.alive.shape:
+            raise ValueError(f"state is for a different cloth: x {cloth.x.shape}, env has {self.state.x.shape}")
+        self.state = cloth
+        self._steps, self._torn_total, self._dead = int(steps), int(torn), bool(dead)
+        self._gust = np.array(gust, dtype=np.float64)
+        self._last_obs = np.array(last, dtype=np.float32)
+        self._last_metrics = last_metrics
+        self.np_random.bit_generator.state = rng
+
+    # -- helpers ----------------------------------------------------------------------------------
+    def _observe(self) -> np.ndarray:
+        return task.observation(self.state.x, self.state.v if self.observe_velocities else None,
+                                self._sphere if self.observe_sphere else None,
+                                self._obs_low, self._obs_high)
+
+    def _unstable(self):
+        """Non-finite state: end with the last finite observation and metrics, reward 0."""
+        metrics = {**self._last_metrics, "reward_drape": 0.0, "reward_tear": 0.0, "is_success": False}
+        return self._last_obs, 0.0, True, False, self._info(metrics, 0, True)
+
+    def _metrics(self, torn: int) -> dict:
+        m = self.model
+        out = task.evaluate(self.state.x, self.state.alive, torn, self._torn_total, self.cfg,
+                            self.target, m.springs, m.rest_length, self._handle_mask, self._directions)
+        return {k: np.asarray(v).item() for k, v in out.items()}
+
+    def _info(self, metrics: dict, torn: int, instability: bool) -> dict:
+        info = {k: v for k, v in metrics.items() if k != "reward"}
+        info.update(torn=torn, torn_total=self._torn_total, instability=instability,
+                    substeps=self.solver.substeps, step=self._steps)
+        return info

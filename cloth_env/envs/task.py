@@ -1,0 +1,376 @@
+"""The ClothDrag task as array functions: scene, target drape, metrics, reward, termination.
+
+Everything here works on arrays with any leading batch shape, ``x`` of shape ``(..., N, 3)``,
+``alive`` of shape ``(..., S)``, so the single env (:mod:`cloth_env.envs.cloth_drag`) and a native
+vector env step the same task code. :class:`TaskConfig` holds every scene and task parameter; it
+is frozen and hashable, so the target drape is computed once per configuration and memoised.
+
+Geometry of the default task (metres, z up, ground at z = 0)::
+
+    pin (0, 0, 0.5) ●━━━━━━━━━━● handle (0.5, 0, 0.5)      cloth 0.5 × 0.5, 16 × 16, 0.1 kg,
+                    ┃  cloth   ┃                            hanging in the x–z plane (y = 0),
+                    ┃ (x–z)    ┃        ◯ sphere             bottom edge resting on the ground
+    ground ─────────┸──────────┸─────── c = (0.25, 0.22, 0.12), r = 0.12, on the ground in front
+
+The target drape is what the scripted controller (:func:`scripted_waypoints`, lift → swing over
+the sphere → lower in front of it, at 0.25 m/s) produces in the same scene from the nominal start;
+the simulator itself made it, so it is physically reachable without tearing. It leaves the pin
+edge at ≈ 60 % strain (≈ 2.0 N); the default tearing force 2.2 N leaves a 10 % margin, which a
+slow drape respects and a fast one (dynamic overshoot when the cloth lands) exceeds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from functools import lru_cache
+
+import numpy as np
+
+from ..sim import (INTEGRATORS, Control, Plane, Scene, Solver, Sphere, SpringFamily, Tearing,
+                   Wind, build_grid_cloth)
+from ..sim import _validate as check
+from ..sim.state import ClothState
+
+SETTLE_STEPS = 20  # control steps from the flat rest shape to the sagged start shape (1 s)
+OFFSET_STEPS = 5  # control steps that move the handle to its randomised start offset
+CAP_DIRECTIONS = 64  # sample directions on the sphere's upper cap for coverage
+OBS_MARGIN = 1.0  # m beyond the workspace in the observation bounds (> cloth diagonal)
+MAX_OBS_SPEED = 50.0  # m/s, bound (and clip) of the optional velocity observation
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Scene and task parameters of ClothDrag (units: m, kg, s, N). See the env's docstring."""
+
+    rows: int = 16
+    cols: int = 16
+    size: float = 0.5
+    mass: float = 0.1
+    pin_height: float = 0.5
+    stiffness: tuple = (100.0, 50.0, 10.0)  # structural, shear, bending (N/m)
+    damping: tuple = (0.01, 0.005, 0.002)  # N·s/m
+    sphere_center: tuple = (0.25, 0.22, 0.12)
+    sphere_radius: float = 0.12
+    friction: float = 0.8  # sphere and ground
+    max_force: float | None = 2.2  # tearing force (N); None disables tearing
+    drag: float | None = 0.1
+    wind: tuple | None = None  # mean force density (N/m²), None = no wind
+    gust_std: float = 0.0
+    gust_tau: float = 0.5
+    dt: float = 0.05
+    substeps: int | None = None
+    integrator: str = "semi_implicit"
+    max_handle_speed: float = 2.0
+    workspace_low: tuple = (-0.25, -0.25, 0.02)
+    workspace_high: tuple = (0.75, 0.75, 0.9)
+    start_offset: float = 0.02  # handle start offset ~ U(-a, a)³ (m)
+    start_velocity_noise: float = 0.02  # free-particle velocity noise σ (m/s)
+    drape_scale: float = 0.05  # m, drape score = exp(-mean distance / drape_scale)
+    success_distance: float = 0.03  # m, success when mean distance ≤ this and not destroyed
+    tear_penalty: float = 1.0  # reward per torn spring
+    destroy_fraction: float = 0.05  # destroyed when more than this fraction of springs is torn
+    reference_steps: int = 150
+    scripted_speed: float = 0.25  # m/s of the reference controller
+
+    def __post_init__(self) -> None:
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
+        set_("rows", check.integer("rows", self.rows, 3, 256))
+        set_("cols", check.integer("cols", self.cols, 3, 256))
+        for name in ("size", "mass", "sphere_radius", "dt", "max_handle_speed", "drape_scale",
+                     "success_distance", "gust_tau", "scripted_speed"):
+            set_(name, check.positive(name, getattr(self, name)))
+        for name in ("pin_height", "friction", "gust_std", "start_offset", "start_velocity_noise",
+                     "tear_penalty"):
+            set_(name, check.non_negative(name, getattr(self, name), allow_inf=name == "friction"))
+        set_("destroy_fraction", check.in_range("destroy_fraction", self.destroy_fraction, 0.0, 1.0))
+        set_("reference_steps", check.integer("reference_steps", self.reference_steps, 1, 100_000))
+        for name in ("stiffness", "damping"):
+            v = tuple(float(a) for a in check.vector(name, getattr(self, name)))
+            if min(v) < 0:
+                raise ValueError(f"{name} must be 3 values >= 0 (structural, shear, bending), got {v}")
+            set_(name, v)
+        if self.stiffness[0] <= 0:
+            raise ValueError(f"stiffness[0] (structural) must be > 0, got {self.stiffness[0]}")
+        set_("sphere_center", tuple(float(a) for a in check.vector("sphere_center", self.sphere_center)))
+        lo = check.vector("workspace_low", self.workspace_low)
+        hi = check.vector("workspace_high", self.workspace_high)
+        if np.any(lo >= hi) or lo[2] < 0.0:
+            raise ValueError(f"workspace_low must be < workspace_high with z >= 0 (ground), got {lo}, {hi}")
+        set_("workspace_low", tuple(float(a) for a in lo))
+        set_("workspace_high", tuple(float(a) for a in hi))
+        start = np.array([self.size, 0.0, self.pin_height])
+        if np.any(start - self.start_offset < lo) or np.any(start + self.start_offset > hi):
+            raise ValueError(f"the handle start {start} ± start_offset must lie inside the workspace")
+        if self.max_force is not None:
+            set_("max_force", check.positive("max_force", self.max_force, allow_inf=True))
+        if self.drag is not None:
+            set_("drag", check.non_negative("drag", self.drag))
+        if self.wind is not None:
+            set_("wind", tuple(float(a) for a in check.vector("wind", self.wind)))
+        if self.substeps is not None:
+            set_("substeps", check.integer("substeps", self.substeps, 1, 1_000_000))
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got {self.integrator!r}")
+
+    @classmethod
+    def from_kwargs(cls, **kwargs) -> "TaskConfig":
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(kwargs) - names)
+        if unknown:
+            raise ValueError(f"unknown ClothDrag argument(s) {unknown}; allowed: {sorted(names)}")
+        return cls(**kwargs)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @property
+    def n_particles(self) -> int:
+        return self.rows * self.cols
+
+    @property
+    def handle_start(self) -> np.ndarray:
+        return np.array([self.size, 0.0, self.pin_height])
+
+
+# -- scene ------------------------------------------------------------------------------------------
+def build_scene(cfg: TaskConfig) -> Scene:
+    """Cloth pinned at its top-left corner, handle at the top-right, sphere on the ground."""
+    fam = [SpringFamily(k, nu) if k > 0 else None for k, nu in zip(cfg.stiffness, cfg.damping)]
+    model = build_grid_cloth(cfg.rows, cfg.cols, cfg.size, cfg.size, mass=cfg.mass,
+                             origin=(0.0, 0.0, cfg.pin_height), structural=fam[0], shear=fam[1],
+                             bending=fam[2], pinned=("top_left",), handle="top_right")
+    colliders = (Plane((0.0, 0.0, 1.0), 0.0, cfg.friction),
+                 Sphere(cfg.sphere_center, cfg.sphere_radius, cfg.friction))
+    wind = None if cfg.wind is None else Wind(cfg.wind, cfg.gust_std, cfg.gust_tau)
+    tearing = None if cfg.max_force is None else Tearing(max_force=cfg.max_force)
+    return Scene(model, drag=cfg.drag, wind=wind, colliders=colliders, tearing=tearing)
+
+
+def make_solver(cfg: TaskConfig, scene: Scene | None = None, batch: int | None = None) -> Solver:
+    """Solver that flags (never raises on) a non-finite state: the env ends the episode instead."""
+    return Solver(scene or build_scene(cfg), dt=cfg.dt, substeps=cfg.substeps,
+                  integrator=cfg.integrator, batch=batch, on_nonfinite="flag")
+
+
+def clip_handle_velocity(handle: np.ndarray, velocity: np.ndarray, cfg: TaskConfig) -> np.ndarray:
+    """Largest part of ``velocity`` (..., 3) that keeps the handle inside the workspace box after
+    one control step (per axis: the handle stops at the wall)."""
+    lo, hi = np.asarray(cfg.workspace_low), np.asarray(cfg.workspace_high)
+    target = np.clip(handle + velocity * cfg.dt, lo, hi)
+    return (target - handle) / cfg.dt
+
+
+def action_to_velocity(action: np.ndarray, handle: np.ndarray, cfg: TaskConfig) -> np.ndarray:
+    """Action in [-1, 1]³ (clipped) → commanded handle velocity (m/s) inside the workspace."""
+    a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+    return clip_handle_velocity(handle, a * cfg.max_handle_speed, cfg)
+
+
+def gust_step(gust: np.ndarray, noise: np.ndarray, cfg: TaskConfig) -> np.ndarray:
+    """One exact Ornstein–Uhlenbeck step of the gust deviation (N/m²); ``noise`` ~ N(0, 1)."""
+    a = math.exp(-cfg.dt / cfg.gust_tau)
+    return a * gust + cfg.gust_std * math.sqrt(1.0 - a * a) * noise
+
+
+# -- scripted controller (defines the target drape; agents/baselines.py uses it too) ----------------
+def scripted_waypoints(cfg: TaskConfig) -> np.ndarray:
+    """Handle waypoints (K, 3): lift and pull forward, swing over the sphere, lower in front of it.
+
+    Expressed relative to the handle start and the sphere so a moved sphere moves the plan."""
+    c = np.asarray(cfg.sphere_center)
+    r = cfg.sphere_radius / 0.12  # offsets below were tuned for r = 0.12
+    h0 = cfg.handle_start
+    w = np.array([h0 + (0.0, 0.1, 0.15),
+                  c + r * np.array([0.05, 0.23, 0.48]),
+                  c + r * np.array([0.05, 0.18, -0.02])])
+    lo, hi = np.asarray(cfg.workspace_low), np.asarray(cfg.workspace_high)
+    return np.clip(w, lo, hi)
+
+
+def scripted_action(handle: np.ndarray, index: np.ndarray, waypoints: np.ndarray, speed: float,
+                    cfg: TaskConfig, tol: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+    """Go to waypoint ``index`` at ``speed`` m/s without overshoot; advance ``index`` on arrival.
+
+    ``handle`` (..., 3), ``index`` (...,) ints (K = done: hold still). Returns (action in [-1, 1]³,
+    new index)."""
+    handle = np.asarray(handle, dtype=np.float64)
+    index = np.array(index, dtype=np.int64, copy=True)
+    k = waypoints.shape[0]
+    for _ in range(k):  # skip every waypoint already reached
+        tgt = waypoints[np.minimum(index, k - 1)]
+        arrived = (np.linalg.norm(tgt - handle, axis=-1) < tol) & (index < k)
+        if not np.any(arrived):
+            break
+        index = index + arrived
+    tgt = waypoints[np.minimum(index, k - 1)]
+    d = tgt - handle
+    n = np.linalg.norm(d, axis=-1, keepdims=True)
+    step = np.minimum(speed, n / cfg.dt)
+    v = np.where(n > 0, d / np.maximum(n, 1e-300) * step, 0.0)
+    v = np.where((index < k)[..., None], v, 0.0)
+    return np.clip(v / cfg.max_handle_speed, -1.0, 1.0), index
+
+
+# -- start state and target drape (memoised per configuration) --------------------------------------
+@lru_cache(maxsize=16)
+def _settled(cfg: TaskConfig) -> dict:
+    solver = make_solver(cfg)
+    state = solver.make_state()
+    for _ in range(SETTLE_STEPS):
+        solver.step(state)
+    if not state.is_finite():
+        raise ValueError("the scene diverges while settling: lower dt or stiffness, or set substeps")
+    return state.to_dict()
+
+
+def settled_state(cfg: TaskConfig) -> ClothState:
+    """The cloth after hanging still for SETTLE_STEPS control steps (a fresh copy)."""
+    return ClothState.from_dict(_settled(cfg))
+
+
+def start_state(cfg: TaskConfig, solver: Solver, handle_offset, velocity_noise) -> ClothState:
+    """Settled cloth + free-particle velocity noise (N, 3), then the handle moved by
+    ``handle_offset`` (3,) over OFFSET_STEPS control steps (slowly, so nothing tears)."""
+    state = settled_state(cfg)
+    state.v += np.asarray(velocity_noise, dtype=np.float64) * (solver.model.inv_mass > 0)[:, None]
+    vel = np.asarray(handle_offset, dtype=np.float64) / (OFFSET_STEPS * cfg.dt)
+    for _ in range(OFFSET_STEPS):
+        solver.step(state, control=Control(handle_velocity=vel))
+    state.t[...] = 0.0
+    return state
+
+
+@lru_cache(maxsize=16)
+def _reference(cfg: TaskConfig) -> np.ndarray:
+    solver = make_solver(cfg)
+    state = settled_state(cfg)
+    wps = scripted_waypoints(cfg)
+    index = np.zeros((), dtype=np.int64)
+    h = solver.model.handle
+    for _ in range(cfg.reference_steps):
+        a, index = scripted_action(state.x[h], index, wps, cfg.scripted_speed, cfg)
+        solver.step(state, control=Control(handle_velocity=action_to_velocity(a, state.x[h], cfg)))
+    if not state.is_finite():
+        raise ValueError("the scripted reference run diverged: lower dt or stiffness, or set substeps")
+    x = state.x.copy()
+    x.setflags(write=False)
+    return x
+
+
+def reference_drape(cfg: TaskConfig) -> np.ndarray:
+    """Target particle positions (N, 3): the scripted controller's cloth after reference_steps."""
+    return _reference(cfg)
+
+
+# -- metrics ----------------------------------------------------------------------------------------
+def cap_directions(n: int = CAP_DIRECTIONS, cap_deg: float = 60.0) -> np.ndarray:
+    """``n`` near-uniform unit vectors (Fibonacci spiral) on the cap within ``cap_deg`` of +z."""
+    i = np.arange(n) + 0.5
+    cz = 1.0 - (1.0 - math.cos(math.radians(cap_deg))) * i / n
+    phi = i * math.pi * (3.0 - math.sqrt(5.0))
+    s = np.sqrt(1.0 - cz * cz)
+    return np.stack([s * np.cos(phi), s * np.sin(phi), cz], axis=1)
+
+
+def sphere_coverage(x: np.ndarray, center, radius: float, margin: float, directions: np.ndarray,
+                    cell_deg: float = 12.0) -> np.ndarray:
+    """Fraction of the upper cap (60° around +z) covered by cloth, in [0, 1], shape (...).
+
+    A cap direction counts as covered when some particle lies within ``margin`` of the sphere
+    surface and within ``cell_deg`` of that direction seen from the centre."""
+    d = x - np.asarray(center)
+    dist = np.linalg.norm(d, axis=-1)
+    u = d / np.maximum(dist, 1e-12)[..., None]
+    near = dist < radius + margin
+    hit = ((u @ directions.T) > math.cos(math.radians(cell_deg))) & near[..., None]
+    return hit.any(axis=-2).mean(axis=-1)
+
+
+def mean_distance(x: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Mean over particles of |x_p - x_ref_p| (m), shape (...)."""
+    return np.linalg.norm(x - reference, axis=-1).mean(axis=-1)
+
+
+def drape_score(distance: np.ndarray, cfg: TaskConfig) -> np.ndarray:
+    """exp(-distance / drape_scale) in (0, 1]: 1 on the target, ≈ 0.01 for the hanging start."""
+    return np.exp(-np.asarray(distance) / cfg.drape_scale)
+
+
+def max_strain(x: np.ndarray, alive: np.ndarray, springs: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """Largest (|d| - L0)/L0 over alive springs, shape (...)."""
+    d = x[..., springs[:, 1], :] - x[..., springs[:, 0], :]
+    return np.max((np.linalg.norm(d, axis=-1) / rest - 1.0) * alive, axis=-1)
+
+
+def handle_springs(springs: np.ndarray, handle: int) -> np.ndarray:
+    """Boolean mask (S,) of the springs attached to the handle particle."""
+    return (springs[:, 0] == handle) | (springs[:, 1] == handle)
+
+
+def is_destroyed(torn_total: np.ndarray, alive: np.ndarray, handle_mask: np.ndarray,
+                 cfg: TaskConfig) -> np.ndarray:
+    """Destroyed: more than destroy_fraction of the springs torn, or the handle torn off."""
+    n = handle_mask.size
+    detached = ~np.any((alive[..., handle_mask] > 0.5), axis=-1)
+    return (np.asarray(torn_total) > cfg.destroy_fraction * n) | detached
+
+
+def reward_terms(score: np.ndarray, torn_step: np.ndarray, cfg: TaskConfig) -> dict[str, np.ndarray]:
+    """Per-step reward terms; the reward is their sum (exactly, in float64)."""
+    return {"reward_drape": np.asarray(score, dtype=np.float64),
+            "reward_tear": -cfg.tear_penalty * np.asarray(torn_step, dtype=np.float64)}
+
+
+def observation(x: np.ndarray, v: np.ndarray | None, sphere: np.ndarray | None,
+                low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Flattened float32 observation: positions (row-major particles, xyz), then optionally
+    velocities and the sphere centre; clipped to the space bounds."""
+    lead = x.shape[:-2]
+    parts = [x.reshape(*lead, -1)]
+    if v is not None:
+        parts.append(v.reshape(*lead, -1))
+    if sphere is not None:
+        parts.append(np.broadcast_to(sphere, (*lead, 3)))
+    o = np.concatenate(parts, axis=-1) if len(parts) > 1 else parts[0]
+    return np.clip(o, low, high).astype(np.float32)
+
+
+def observation_bounds(cfg: TaskConfig, with_velocity: bool, with_sphere: bool):
+    """(low, high) float32: workspace ± OBS_MARGIN for positions (z ≥ -0.01: the ground),
+    ±MAX_OBS_SPEED for velocities; the sphere centre is constant."""
+    n = cfg.n_particles
+    lo = np.asarray(cfg.workspace_low) - OBS_MARGIN
+    hi = np.asarray(cfg.workspace_high) + OBS_MARGIN
+    lo[2] = -0.01
+    low, high = [np.tile(lo, n)], [np.tile(hi, n)]
+    if with_velocity:
+        low.append(np.full(3 * n, -MAX_OBS_SPEED))
+        high.append(np.full(3 * n, MAX_OBS_SPEED))
+    if with_sphere:
+        c = np.asarray(cfg.sphere_center)
+        low.append(c - 1e-3)
+        high.append(c + 1e-3)
+    return (np.concatenate(low).astype(np.float32), np.concatenate(high).astype(np.float32))
+
+
+def evaluate(x: np.ndarray, alive: np.ndarray, torn_step: np.ndarray, torn_total: np.ndarray,
+             cfg: TaskConfig, reference: np.ndarray, springs: np.ndarray, rest: np.ndarray,
+             handle_mask: np.ndarray, directions: np.ndarray) -> dict[str, np.ndarray]:
+    """All per-step task quantities: metrics, reward terms, reward, success, destroyed."""
+    dist = mean_distance(x, reference)
+    score = drape_score(dist, cfg)
+    terms = reward_terms(score, torn_step, cfg)
+    destroyed = is_destroyed(torn_total, alive, handle_mask, cfg)
+    out = {
+        "drape_distance": dist,
+        "drape_score": score,
+        "coverage": sphere_coverage(x, cfg.sphere_center, cfg.sphere_radius,
+                                    0.75 * cfg.size / (cfg.cols - 1), directions),
+        "max_strain": max_strain(x, alive, springs, rest),
+        "destroyed": destroyed,
+        "is_success": (dist <= cfg.success_distance) & ~destroyed,
+        **terms,
+    }
+    out["reward"] = terms["reward_drape"] + terms["reward_tear"]
+    return out

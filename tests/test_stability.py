@@ -1,0 +1,43 @@
+"""Extreme cases with stated pass criteria (see cloth_env.bench.stability.CASES), every
+integrator at the solver's default substeps, and the stability-map classifier."""
+
+import pytest
+
+from cloth_env.bench.stability import CASES, case_yank, classify, map_scene
+from cloth_env.sim import INTEGRATORS
+
+
+@pytest.mark.parametrize("name", sorted(INTEGRATORS))
+@pytest.mark.parametrize("case", sorted(set(CASES) - {"yank tears the cloth"}))
+def test_extreme_case(case, name):
+    ok, detail = CASES[case](name)
+    assert ok, detail
+
+
+@pytest.mark.parametrize("name", sorted(set(INTEGRATORS) - {"implicit_euler"}))
+def test_yank_tears_half_the_cloth(name):
+    ok, detail = case_yank(name)
+    assert ok, detail
+
+
+def test_implicit_euler_absorbs_the_yank_without_blowing_up():
+    # One implicit step per 0.05 s spreads the impulse over the whole cloth before any spring
+    # exceeds the tearing force: a known limitation (use substeps for tearing studies).
+    ok, detail = case_yank("implicit_euler")
+    assert not ok and "0.00 of particles cut off" in detail
+
+
+# Forward Euler's growth just beyond its bound is too slow to show in 200 steps (its limit is
+# checked on a single spring in test_integrators.py).
+@pytest.mark.parametrize("name", [n for n, s in INTEGRATORS.items() if s.explicit and n != "explicit_euler"])
+def test_map_classifier_sees_explicit_blow_up_beyond_the_bound(name):
+    scene = map_scene(1e4)
+    h_max = INTEGRATORS[name].stability(scene.model.omega_max(),
+                                        scene.model.damping_rate_max() + scene.drag)
+    assert classify(scene, name, 0.5 * h_max) == "stable"
+    assert classify(scene, name, 3.0 * h_max) in ("unstable", "nan")
+
+
+@pytest.mark.parametrize("name", ["implicit_euler", "xpbd"])
+def test_unconditionally_stable_at_the_stiff_corner_of_the_map(name):
+    assert classify(map_scene(1e7), name, 1 / 30) == "stable"
