@@ -204,8 +204,23 @@ def _dummy(factories):
     return DummyVecEnv(factories)
 
 
+def _native(factories):
+    """All cloths in one batched simulation (cloth_env.envs.sb3_vec), episode stats by VecMonitor."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from cloth_env.envs.sb3_vec import ClothDragSB3VecEnv
+
+    f = factories[0]
+    spec = gym.spec(f.env_id)
+    if spec.vector_entry_point != "cloth_env.envs.vector:ClothDragVectorEnv":
+        raise ValueError(f"vec='native' needs a ClothDrag env id, got {f.env_id!r}")
+    kwargs = {"max_episode_steps": spec.max_episode_steps, **spec.kwargs, **f.env_kwargs}
+    venv = ClothDragSB3VecEnv(len(factories), **kwargs)
+    return VecMonitor(venv, filename=f.monitor_file, info_keywords=monitor_info_keys(f.env_id))
+
+
 # name → builder(list of EnvFactory) → VecEnv. A new backend (e.g. "native") is one more entry.
-VEC_BACKENDS: dict[str, Callable] = {"subproc": _subproc, "dummy": _dummy}
+VEC_BACKENDS: dict[str, Callable] = {"subproc": _subproc, "dummy": _dummy, "native": _native}
 
 
 def make_vec_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any] | None = None, *,

@@ -68,9 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run", help="run directory of agents/train_ppo.py (or a model .zip inside one)")
     p.add_argument("--out", default=None, help="output .gif or .mp4 (default: <run>/policy.gif)")
     p.add_argument("--episodes", type=int, default=1, help="episodes to record, one after another")
-    p.add_argument("--seed", type=int, default=1_000_000, help="seed of the first episode")
+    p.add_argument("--seed", type=int, default=1000, help="seed of the first episode")
     p.add_argument("--model", choices=("final", "best", "latest"), default="final", help="which model of the run")
-    p.add_argument("--baseline", choices=("random", "scripted"), default=None,
+    p.add_argument("--baseline", choices=("random", "scripted", "fast"), default=None,
                    help="record this baseline on the run's env instead of the trained policy")
     p.add_argument("--every", type=int, default=1, help="keep every k-th frame (smaller files)")
     p.add_argument("--fps", type=float, default=None, help="playback rate (default: the env's render_fps / every)")
@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = common.read_run_args(run)
         env = gym.make(cfg["env"], render_mode="rgb_array", **cfg["env_kwargs"])
         if args.baseline:
-            make = baseline_policies([args.baseline])[args.baseline]
+            make = next(iter(baseline_policies([args.baseline]).values()))
         else:
             model, stats = common.model_and_stats(args.run, args.model)
             policy = ppo_policy(model, stats, cfg["env"], cfg["env_kwargs"])

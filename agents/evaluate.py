@@ -91,18 +91,27 @@ def summarize_runs(summaries: list[dict]) -> dict[str, Any]:
     return out
 
 
+BASELINES = ("random", "scripted", "fast")
+
+
 def baseline_policies(names: list[str]) -> dict[str, Callable[[gym.Env, int], Policy]]:
-    """``name → make_policy(env, seed)`` for the baselines of ``agents/baselines.py``."""
+    """``label → make_policy(env, seed)`` for baselines of ``agents/baselines.py``: ``random``,
+    ``scripted`` (the controller that defines the target drape) and ``fast`` (the same plan at the
+    maximum handle speed, which tears)."""
+    bad = sorted(set(names) - set(BASELINES))
+    if bad:
+        raise ValueError(f"unknown baseline(s) {bad}; choose from {list(BASELINES)}")
     out = {}
     if names:
         from agents import baselines
     for name in names:
         if name == "random":
-            out[name] = lambda env, seed: baselines.RandomPolicy(env.action_space, seed=seed)
+            out["random"] = lambda env, seed: baselines.RandomPolicy(env, seed=seed)
         elif name == "scripted":
-            out[name] = lambda env, seed: baselines.ScriptedPolicy(env.unwrapped)
+            out["scripted"] = lambda env, seed: baselines.ScriptedPolicy(env)
         else:
-            raise ValueError(f"unknown baseline {name!r}; choose from random, scripted")
+            out["scripted, too fast"] = lambda env, seed: baselines.ScriptedPolicy(
+                env, speed=env.unwrapped.cfg.max_handle_speed, name="scripted, too fast")
     return out
 
 
@@ -125,14 +134,22 @@ def format_table(rows: list[tuple[str, dict]]) -> str:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("runs", nargs="+", help="run directories of agents/train_ppo.py (or model .zip files inside them)")
+    p.add_argument("runs", nargs="*", help="run directories of agents/train_ppo.py (or model .zip files inside "
+                                           "them); none: baselines only, on --env / --env-kwargs")
+    p.add_argument("--env", default=common.DEFAULT_ENV_ID, help="env id when no run is given")
+    p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KW",
+                   help="env arguments when no run is given (JSON object or key=value pairs)")
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes per policy")
-    p.add_argument("--seed", type=int, default=1_000_000, help="seed of the first episode (then +1 each)")
+    p.add_argument("--seed", type=int, default=1000,
+                   help="seed of the first episode (then +1 each); 1000 is agents/baselines.py's")
     p.add_argument("--model", choices=("final", "best", "latest"), default="final",
                    help="which model of each run (final, best by EvalCallback, latest checkpoint)")
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of the policy mean")
-    p.add_argument("--baselines", nargs="*", default=["random", "scripted"],
-                   help="baselines from agents/baselines.py to evaluate on the same seeds (none: omit)")
+    p.add_argument("--baselines", nargs="*", default=["random", "scripted"], metavar="NAME",
+                   help=f"baselines from agents/baselines.py to evaluate on the same seeds, of {list(BASELINES)} "
+                        "(give the flag alone for none)")
+    p.add_argument("--reuse", default=None, metavar="JSON",
+                   help="take baseline results from this earlier --json output (same env, kwargs and seeds)")
     p.add_argument("--markdown", default=None, metavar="FILE", help="also write the table (and command) here")
     p.add_argument("--json", default=None, metavar="FILE", help="write per-episode results and summaries here")
     return p
@@ -145,7 +162,19 @@ def evaluate(argv: list[str] | None = None) -> dict[str, Any]:
     seeds = [args.seed + i for i in range(args.episodes)]
     runs = [common.resolve_run(r) for r in args.runs]
     configs = [common.read_run_args(r) for r in runs]
-    env_id, env_kwargs = configs[0]["env"], configs[0]["env_kwargs"]
+    if configs:
+        if args.env_kwargs:
+            raise ValueError("--env-kwargs is only for evaluating baselines without a run")
+        env_id, env_kwargs = configs[0]["env"], configs[0]["env_kwargs"]
+    else:
+        env_id, env_kwargs = args.env, common.parse_kwargs(args.env_kwargs)
+    reused = {}
+    if args.reuse:
+        old = json.loads(Path(args.reuse).read_text())
+        if (old["env"], old["env_kwargs"], old["seeds"]) != (env_id, env_kwargs, seeds):
+            raise ValueError(f"--reuse {args.reuse}: it was measured on {old['env']} {old['env_kwargs']} with "
+                             f"other seeds or env arguments; evaluate the baselines again")
+        reused = {k: v for k, v in old["policies"].items() if not k.startswith("PPO")}
     for r, c in zip(runs, configs):
         if (c["env"], c["env_kwargs"]) != (env_id, env_kwargs):
             raise ValueError(f"run {str(r)!r} was trained on {c['env']} {c['env_kwargs']}, "
@@ -167,9 +196,12 @@ def evaluate(argv: list[str] | None = None) -> dict[str, Any]:
         rows.append((f"PPO, mean ± std over {len(summaries)} runs", summarize_runs(summaries)))
         results["policies"]["PPO over runs"] = {"summary": rows[-1][1]}
     for name, make in baseline_policies(args.baselines).items():
-        eps = run_episodes(env, make, seeds)
-        rows.append((name, summarize_episodes(eps)))
-        results["policies"][name] = {"summary": rows[-1][1], "episodes": eps}
+        if name in reused:
+            results["policies"][name] = reused[name]
+        else:
+            eps = run_episodes(env, make, seeds)
+            results["policies"][name] = {"summary": summarize_episodes(eps), "episodes": eps}
+        rows.append((name, results["policies"][name]["summary"]))
     env.close()
 
     table = format_table(rows)

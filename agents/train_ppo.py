@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import yaml
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
 from stable_baselines3.common.vec_env import VecNormalize
 
 from agents import common
@@ -63,9 +63,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="continue a run: its directory (final model, else latest checkpoint) or a model .zip")
     p.add_argument("--eval-freq", type=int, default=None,
                    help="env steps between evaluations (default: total/20); 0 disables evaluation")
-    p.add_argument("--eval-episodes", type=int, default=10, help="episodes per evaluation")
+    p.add_argument("--eval-episodes", type=int, default=None,
+                   help="episodes per evaluation (default 10; when resuming, the run's value)")
     p.add_argument("--save-freq", type=int, default=None,
                    help="env steps between checkpoints (default: total/10); 0 disables checkpoints")
+    p.add_argument("--time-limit", type=float, default=None, metavar="MINUTES",
+                   help="stop training (and save) after this many minutes of wall time")
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch CPU threads (1 leaves the cores to the env workers)")
     p.add_argument("--device", default="cpu", help="torch device")
@@ -125,6 +128,19 @@ class InfoEvalCallback(EvalCallback):
         return keep_going
 
 
+class WallTimeLimit(BaseCallback):
+    """Stops training after ``minutes`` of wall time (a budget per seed on a shared machine)."""
+
+    def __init__(self, minutes: float):
+        super().__init__()
+        self.seconds, self.start = 60.0 * minutes, time.perf_counter()
+        self.reached = False
+
+    def _on_step(self) -> bool:
+        self.reached = time.perf_counter() - self.start > self.seconds
+        return not self.reached
+
+
 def _versions() -> dict[str, str]:
     import gymnasium
     import stable_baselines3
@@ -161,6 +177,12 @@ def _setup_run(args) -> tuple[Path, dict[str, Any], Path | None, Path | None]:
         entry["n_envs"] = args.n_envs
     if args.total_timesteps is not None:
         entry["n_timesteps"] = args.total_timesteps
+    if args.resume:
+        before = old["flags"].get("eval_episodes") or 10
+        if args.eval_episodes not in (None, before):
+            raise ValueError(f"--eval-episodes must stay {before} when resuming (one table of evaluations)")
+        args.eval_episodes = before
+    args.eval_episodes = args.eval_episodes or 10
     settings = {"env": env_id, "env_kwargs": env_kwargs, "hyperparams": entry}
     return run, settings, resume_model, resume_stats
 
@@ -172,7 +194,7 @@ def train(argv: list[str] | None = None) -> Path:
     _positive("--total-timesteps", args.total_timesteps)
     _positive("--eval-freq", args.eval_freq, 0)
     _positive("--save-freq", args.save_freq, 0)
-    _positive("--eval-episodes", args.eval_episodes)
+    _positive("--eval-episodes", args.eval_episodes)  # None: default, resolved in _setup_run
     _positive("--torch-threads", args.torch_threads)
 
     import torch
@@ -232,6 +254,13 @@ def train(argv: list[str] | None = None) -> Path:
         callbacks.append(CheckpointCallback(save_freq=max(save_freq // n_envs, 1), save_path=str(run / "checkpoints"),
                                             save_vecnormalize=True, verbose=args.verbose))
 
+    limit = None
+    if args.time_limit is not None:
+        if not args.time_limit > 0:
+            raise ValueError(f"--time-limit must be > 0 minutes, got {args.time_limit}")
+        limit = WallTimeLimit(args.time_limit)
+        callbacks.append(limit)
+
     print(f"training PPO on {env_id} {env_kwargs or ''} for {remaining} steps, {n_envs} envs ({args.vec}) → {run}")
     start_steps, t0 = model.num_timesteps, time.perf_counter()
     interrupted = False
@@ -247,7 +276,8 @@ def train(argv: list[str] | None = None) -> Path:
     steps = model.num_timesteps - start_steps
     stats = {"timesteps": int(model.num_timesteps), "session_timesteps": int(steps), "wall_time_s": round(wall, 2),
              "env_steps_per_s": round(steps / wall, 1) if wall > 0 else None, "n_envs": n_envs, "vec": args.vec,
-             "interrupted": interrupted, "cpu_count": os.cpu_count(),
+             "interrupted": interrupted, "time_limit_reached": bool(limit and limit.reached),
+             "cpu_count": os.cpu_count(),
              "finished_utc": datetime.now(timezone.utc).isoformat(timespec="seconds")}
     history = []
     if (run / common.STATS_FILE).is_file():

@@ -122,6 +122,10 @@ def test_evaluate_uses_vecnormalize_and_repeats_exactly(cloth_run, tmp_path):
     assert ppo["episodes"] == 2 and {"return", "drape_score", "is_success", "torn"} <= set(ppo)
     assert set(first["policies"]) == {"PPO tiny", "random", "scripted"}
     assert "| PPO tiny | 2 |" in (tmp_path / "t.md").read_text()
+    reused = evaluate.evaluate([*argv, "--reuse", str(tmp_path / "r.json")])  # baselines from the file
+    assert json.loads(json.dumps(reused["policies"])) == json.loads((tmp_path / "r.json").read_text())["policies"]
+    with pytest.raises(ValueError, match="other seeds"):
+        evaluate.evaluate([*argv, "--seed", "6", "--reuse", str(tmp_path / "r.json")])
 
 
 def test_resume_continues_the_run_and_its_curve(cloth_run, tmp_path):
@@ -131,8 +135,10 @@ def test_resume_continues_the_run_and_its_curve(cloth_run, tmp_path):
     shutil.copytree(cloth_run, run)
     (run / "model.zip").unlink()  # interrupted run: resume must pick the latest checkpoint
     assert common.model_and_stats(run)[0].name == "rl_model_256_steps.zip"
+    with pytest.raises(ValueError, match="--eval-episodes must stay 2"):
+        train_ppo.train(["--resume", str(run), "--eval-episodes", "1"])
     train_ppo.train(["--resume", str(run), "--total-timesteps", "384", "--eval-freq", "128",
-                     "--eval-episodes", "1", "--save-freq", "0", "--no-progress-bar"])
+                     "--save-freq", "0", "--no-progress-bar"])
     stats = json.loads((run / "train_stats.json").read_text())
     assert stats["timesteps"] == 384 and len(stats["sessions"]) == 2
     with np.load(run / "evaluations.npz") as d:

@@ -32,10 +32,9 @@ SPECIALISED = {
     "wind": (dict(wind=None), dict(wind=Wind(force_density=(0.0, 0.0, 0.0)))),
     "drag": (dict(drag=None), dict(drag=0.0)),
     "tearing": (dict(tearing=None), dict(tearing=Tearing(max_force=math.inf, max_strain=math.inf))),
-    "plane": (dict(), dict(colliders=(Plane(offset=-FAR),))),
-    "sphere": (dict(), dict(colliders=(Sphere(center=(FAR, FAR, FAR), radius=1.0),))),
-    "capsule": (dict(), dict(colliders=(Capsule(a=(FAR, 0, 0), b=(FAR, 1, 0), radius=1.0),))),
-    "box": (dict(), dict(colliders=(Box(center=(FAR, 0, 0), half_extents=(1, 1, 1)),))),
+    "colliders": (dict(), dict(colliders=(Plane(offset=-FAR), Sphere(center=(FAR, FAR, FAR), radius=1.0),
+                                          Capsule(a=(FAR, 0, 0), b=(FAR, 1, 0), radius=1.0),
+                                          Box(center=(FAR, 0, 0), half_extents=(1, 1, 1))))),
 }
 
 
@@ -207,7 +206,7 @@ def test_nonfinite_state_raises():
 
 
 def test_nonfinite_state_flagged_per_cloth():
-    sol = Solver(Scene(cloth()), dt=0.02, batch=3, on_nonfinite="flag")
+    sol = Solver(Scene(cloth(), drag=None), dt=0.02, batch=3, on_nonfinite="flag")
     st = sol.make_state()
     st.v[1, 4, 2] = math.inf
     info = sol.step(st)

@@ -170,22 +170,28 @@ SCENES = {
 }
 
 
-@pytest.mark.parametrize("batch", BATCHES)
-@pytest.mark.parametrize("name", list(SCENES))
-def test_solver_step_matches_reference(batch, name):
+# batch=3 for the two extreme scenes only: each (scene, batch) pair is its own JIT specialisation.
+STEP_CASES = [(name, None) for name in SCENES] + [("plain", 3), ("everything", 3)]
+
+
+@pytest.mark.parametrize("name,batch", STEP_CASES)
+def test_solver_step_matches_reference(name, batch):
     m = model()
     sc = Scene(m, **SCENES[name])
     sol = Solver(sc, dt=0.01, substeps=10, batch=batch)
     st = random_state(sol, seed=5)
     b = batch or 1
     hv = np.array([[0.3, -0.2, 0.1]]) * (1.0 + np.arange(b))[:, None]  # a different command per cloth
+    # A batch with wind gets a different wind per cloth through Control.wind (a vector env's gusts).
+    wind = np.array([[0.0, 1.0, 0.0], [0.5, 0.0, 0.0], [0.0, -2.0, 0.3]]) if batch and sc.wind else None
     ref = [(xc.copy(), vc.copy(), ac.copy()) for xc, vc, ac in
            zip(st.x.reshape(b, -1, 3), st.v.reshape(b, -1, 3), st.alive.reshape(b, -1))]
     torn_total = 0
     for _ in range(3):
-        info = sol.step(st, control=Control(handle_velocity=hv if batch else hv[0]))
+        info = sol.step(st, control=Control(handle_velocity=hv if batch else hv[0], wind=wind))
         for c in range(b):
-            xr, vr, ar, torn = naive.control_step(sc, *ref[c], sol.dt, sol.substeps, hv[c])
+            xr, vr, ar, torn = naive.control_step(sc, *ref[c], sol.dt, sol.substeps, hv[c],
+                                                  None if wind is None else wind[c])
             ref[c] = (xr, vr, ar)
             assert info.torn[c] == torn
             torn_total += torn
@@ -196,17 +202,3 @@ def test_solver_step_matches_reference(batch, name):
     assert np.allclose(st.t, 3 * sol.dt, rtol=0, atol=1e-15)
     if sc.tearing is not None:
         assert torn_total > 0, "the tearing scenes must actually tear"
-
-
-def test_solver_step_wind_override_matches_reference():
-    m = model()
-    sc = Scene(m, drag=0.5, wind=Wind(force_density=(0.0, 0.5, 0.0)))
-    sol = Solver(sc, dt=0.01, substeps=10, batch=3)
-    st = random_state(sol, seed=6)
-    w = np.array([[0.0, 1.0, 0.0], [0.5, 0.0, 0.0], [0.0, -2.0, 0.3]])
-    ref = [naive.control_step(sc, st.x[c], st.v[c], st.alive[c], sol.dt, sol.substeps, wind=w[c])
-           for c in range(3)]
-    sol.step(st, control=Control(wind=w))
-    for c in range(3):
-        np.testing.assert_allclose(st.x[c], ref[c][0], **TOL)
-        np.testing.assert_allclose(st.v[c], ref[c][1], **TOL)

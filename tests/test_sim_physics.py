@@ -9,11 +9,22 @@ import numpy as np
 import pytest
 
 from cloth_env.sim import (Box, Capsule, ClothModel, Control, Plane, Scene, Solver, Sphere, SpringFamily,
-                           Tearing, Wind, build_grid_cloth, kinetic_energy, spring_energy, strain,
+                           Tearing, build_grid_cloth, kinetic_energy, spring_energy, strain,
                            total_energy)
 from cloth_env.sim.model import _ell
 
 G = 9.81
+FAR = 100.0
+FAR_AWAY = (Plane(offset=-FAR), Sphere(center=(FAR, FAR, FAR), radius=1.0),
+            Capsule(a=(FAR, 0, 0), b=(FAR, 1, 0), radius=1.0), Box(center=(FAR, 0, 0), half_extents=(1, 1, 1)))
+
+
+def world(*colliders):
+    """``colliders`` plus an unreachable one of every other kind. All contact tests then share one
+    compiled specialisation (each costs seconds of JIT); an unreachable collider never acts (see
+    test_sim_api.test_absent_feature_equals_zeroed_feature[colliders])."""
+    kinds = {type(c) for c in colliders}
+    return tuple(colliders) + tuple(c for c in FAR_AWAY if type(c) not in kinds)
 
 
 def line_model(x0, mass, k, nu=0.0, pinned=(0,)):
@@ -192,7 +203,7 @@ def test_hanging_chain_static_stretch():
 
 def test_pins_fixed_and_handle_follows_command():
     model = build_grid_cloth(8, 8, 0.3, 0.3, pinned=("top_left", "bottom_left"))
-    sc = Scene(model, colliders=(Plane(offset=0.8),))
+    sc = Scene(model, colliders=world(Plane(offset=0.8)))
     sol = Solver(sc, dt=0.02)
     st = sol.make_state()
     rng = np.random.default_rng(1)
@@ -219,7 +230,7 @@ INSIDE_TOL = 1e-9  # m: contacts project onto the surface, so only round-off may
 
 @pytest.mark.parametrize("mu", [0.0, 0.5, math.inf])
 def test_cloth_on_ground_never_inside(mu):
-    sol = Solver(Scene(flat_cloth(0.2), colliders=(Plane(mu=mu),)), dt=0.02)
+    sol = Solver(Scene(flat_cloth(0.2), colliders=world(Plane(mu=mu))), dt=0.02)
     st = sol.make_state()
     st.v[..., 0] = 0.5
     for _ in range(40):
@@ -230,7 +241,7 @@ def test_cloth_on_ground_never_inside(mu):
 
 def test_cloth_on_sphere_never_inside():
     centre, r = np.array([0.15, 0.15, 0.0]), 0.1
-    sol = Solver(Scene(flat_cloth(0.2), colliders=(Sphere(center=centre, radius=r, mu=0.3),)), dt=0.02)
+    sol = Solver(Scene(flat_cloth(0.2), colliders=world(Sphere(center=centre, radius=r, mu=0.3))), dt=0.02)
     st = sol.make_state()
     for _ in range(40):
         sol.step(st)
@@ -244,7 +255,7 @@ def test_cloth_on_sphere_never_inside():
     Box(center=(0.15, 0.15, 0.0), half_extents=(0.08, 0.08, 0.08), mu=0.3),
 ], ids=["capsule", "box"])
 def test_cloth_on_capsule_and_box_never_inside(collider):
-    sol = Solver(Scene(flat_cloth(0.2), colliders=(collider,)), dt=0.02)
+    sol = Solver(Scene(flat_cloth(0.2), colliders=world(collider)), dt=0.02)
     st = sol.make_state()
     for _ in range(40):
         sol.step(st)
@@ -258,7 +269,7 @@ def test_cloth_on_capsule_and_box_never_inside(collider):
 
 
 def slide_distance(mu):
-    sol = Solver(Scene(flat_cloth(0.05), drag=0.0, colliders=(Plane(mu=mu),)), dt=0.02)
+    sol = Solver(Scene(flat_cloth(0.05), drag=0.0, colliders=world(Plane(mu=mu))), dt=0.02)
     st = sol.make_state()
     st.v[..., 0] = 1.0
     x0 = st.x[:, 0].mean()
@@ -286,7 +297,7 @@ def test_friction_slides_less():
 def test_friction_on_sphere_holds_cloth():
     def drift(mu):
         # Cloth dropped off-centre onto a sphere: without friction it slides off.
-        sol = Solver(Scene(flat_cloth(0.25, n=6, size=0.2), colliders=(Sphere((0.05, 0.1, 0.0), 0.15, mu),)),
+        sol = Solver(Scene(flat_cloth(0.25, n=6, size=0.2), colliders=world(Sphere((0.05, 0.1, 0.0), 0.15, mu))),
                      dt=0.02)
         st = sol.make_state()
         x0 = st.x[:, 0].mean()

@@ -6,10 +6,10 @@ a much smaller step; its own convergence is shown by halving that step), divided
 width. Wall time = median over repeats of the whole T = 1 s run, JIT compile excluded (one
 warm-up run per integrator first). The observed order is the slope of log error against log h.
 
-Drag scene (contact, tearing): the default cloth hangs from a pin and the handle, which drags
-it over a sphere above the ground. Contact and tearing are not smooth, so pointwise error stops
-converging; the benchmark compares what an agent sees: final mean height, sphere coverage, max
-strain and torn springs, against the reference.
+Drag scene (contact, tearing): the env's default ClothDrag-v0 scene, driven by its scripted
+controller. Contact and tearing are not smooth, so pointwise error stops converging; the
+benchmark compares what an agent sees: final drape distance to the env's target, sphere
+coverage, max strain and torn springs, against the reference.
 
     python -m cloth_env.bench.accuracy            # full run, writes docs/accuracy.{csv,md,png}
     python -m cloth_env.bench.accuracy --quick    # small cloth, few points (a minute or two)
@@ -31,8 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cloth_env.sim import (INTEGRATORS, Control, Plane, Scene, Solver, Sphere, Tearing,
-                           build_grid_cloth, max_strain)
+from cloth_env.sim import INTEGRATORS, Control, Scene, Solver, build_grid_cloth, max_strain
 from cloth_env.sim._kernels.integrators import run_semi_implicit_generic
 
 # The solver's semi_implicit may run on a specialised grid kernel; this extra entry runs the same
@@ -52,13 +51,24 @@ T_END = 1.0
 # bound of the default 16×16 cloth (semi-implicit h_max ≈ 8e-4 s, explicit Euler ≈ 1.1e-4 s).
 SWEEP = {
     "semi_implicit": (80, 160, 320, 640, 1280, 2560, 5120),
-    GENERIC: (80, 320, 1280, 5120),
-    "explicit_euler": (640, 1280, 2560, 5120),
+    GENERIC: (80, 320, 1280),
+    "explicit_euler": (640, 1280, 2560),
     "verlet": (80, 160, 320, 640, 1280),
     "rk4": (40, 80, 160, 320),
-    "implicit_euler": (2, 4, 8, 16, 32, 64, 128, 256, 512, 1024),
+    "implicit_euler": (2, 4, 8, 16, 32, 64, 128, 256, 512),
     "xpbd": (5, 10, 20, 40, 80, 160, 320, 640, 1280),
 }
+# Drag scene: a coarse and a fine run each (None = the env's default, auto substeps).
+DRAG_SWEEP = {
+    "semi_implicit": (None, 80),
+    GENERIC: (80, 1280),
+    "explicit_euler": (640, 2560),
+    "verlet": (80, 1280),
+    "rk4": (40, 320),
+    "implicit_euler": (1, 8, 64),
+    "xpbd": (5, 40, 1280),
+}
+
 # Small cloth (5×5, ω_max ≈ 590 rad/s), T = 0.5 s: here every method reaches its asymptotic
 # range. On the 16×16 cloth the first-order non-symplectic methods (forward/backward Euler,
 # XPBD) stay pre-asymptotic over the sweep: they change the amplitude of the lightly damped
@@ -82,22 +92,6 @@ def smooth_scene(rows: int = 16, cols: int = 16) -> Scene:
     model = build_grid_cloth(rows, cols, origin=(0.0, 0.0, 1.0), u_axis=(1.0, 0.0, 0.0),
                              v_axis=(0.0, s, -s), pinned=("top_left", "top_right"), handle=None)
     return Scene(model)
-
-
-def drag_scene(rows: int = 16, cols: int = 16) -> Scene:
-    """Default cloth hanging in the x–z plane, ground, sphere in front, default tearing."""
-    model = build_grid_cloth(rows, cols)
-    return Scene(model, colliders=(Plane(), Sphere(center=(0.25, 0.3, 0.2), radius=0.15)),
-                 tearing=Tearing())
-
-
-def drag_control(t: float) -> np.ndarray:
-    """Scripted handle: forward over the sphere, then down in front of it, then rest."""
-    if t < 1.0:
-        return np.array([0.0, 0.35, 0.0])
-    if t < 2.5:
-        return np.array([0.0, 0.05, -0.35])
-    return np.zeros(3)
 
 
 def simulate(scene: Scene, integrator: str, substeps: int, t_end: float = T_END, control=None):
@@ -141,15 +135,25 @@ def work_precision(scene: Scene, sweep: dict, ref_substeps: int, repeats: int = 
     ref_check = rms_error(x_half, x_ref, size)
     log(f"reference rk4 h={DT / ref_substeps:.3g} s; vs h={2 * DT / ref_substeps:.3g} s: "
         f"normalised RMS difference {ref_check:.2e}")
-    points = []
     for name, subs in sweep.items():
         simulate(scene, name, subs[0], DT)  # warm-up: JIT compile or cache load
-        for n in subs:
-            runs = [simulate(scene, name, n, t_end) for _ in range(repeats)]
-            err = rms_error(runs[0][0].x, x_ref, size)
-            sec = float(np.median([r[1] for r in runs]))
-            points.append(Point(name, n, DT / n, err, sec))
-            log(f"  {name:15s} n={n:5d} h={DT / n:.3g} s  error={err:.3e}  time={sec * 1e3:9.2f} ms")
+    # Repeats are interleaved (round-robin over every point) so that load from other processes
+    # during the run affects all integrators alike; the median per point is reported.
+    runs = [(name, n) for name, subs in sweep.items() for n in subs]
+    times = {r: [] for r in runs}
+    errors = {}
+    for rep in range(repeats):
+        for name, n in runs:
+            st, sec = simulate(scene, name, n, t_end)
+            times[(name, n)].append(sec)
+            if rep == 0:
+                errors[(name, n)] = rms_error(st.x, x_ref, size)
+        log(f"  round {rep + 1}/{repeats} done")
+    points = []
+    for name, n in runs:
+        sec = float(np.median(times[(name, n)]))
+        points.append(Point(name, n, DT / n, errors[(name, n)], sec))
+        log(f"  {name:15s} n={n:5d} h={DT / n:.3g} s  error={errors[(name, n)]:.3e}  time={sec * 1e3:9.2f} ms")
     return points, ref_check
 
 
@@ -189,30 +193,48 @@ def small_cloth_orders(t_end: float = 0.5) -> dict[str, tuple[float, list[float]
     return out
 
 
-def drag_quantities(scene: Scene, state) -> dict[str, float]:
-    x = state.x
-    sph = scene.packed["spheres"][0]
-    d = np.linalg.norm(x - sph[:3], axis=1)
-    # Coverage: share of particles resting on the sphere's upper half (within 1 cm of it).
-    on_cap = (d < sph[3] + 0.01) & (x[:, 2] > sph[2])
-    return {"mean_height": float(x[:, 2].mean()), "coverage": float(on_cap.mean()),
-            "max_strain": float(max_strain(scene.model, state)),
-            "torn": int(round(scene.model.n_springs - state.alive.sum()))}
+def drag_comparison(sweep: dict, ref_substeps: int, log=print):
+    """The env's default ClothDrag-v0 scene (cloth_env.envs.task) from its settled start, driven
+    by its scripted controller for ``reference_steps`` control steps, with each integrator; the
+    final drape distance to the env's target, sphere coverage, max strain and torn springs."""
+    from cloth_env.envs import task
 
+    cfg = task.TaskConfig()
+    scene = task.build_scene(cfg)
+    start = task.settled_state(cfg)
+    target = task.reference_drape(cfg)
+    wps = task.scripted_waypoints(cfg)
+    dirs = task.cap_directions()
+    m = scene.model
 
-def drag_comparison(scene: Scene, sweep: dict, ref_substeps: int, t_end: float, log=print):
-    ref, _ = simulate(scene, "rk4", ref_substeps, t_end, drag_control)
-    rows = [dict(integrator="rk4 (reference)", substeps=ref_substeps, h=DT / ref_substeps,
-                 seconds=math.nan, **drag_quantities(scene, ref))]
-    log(f"drag scene reference: {rows[0]}")
+    def run(name, n, steps):
+        solver = Solver(scene, cfg.dt, substeps=n, integrator=name, on_nonfinite="flag")
+        st = start.copy()
+        index = np.zeros((), dtype=np.int64)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            a, index = task.scripted_action(st.x[m.handle], index, wps, cfg.scripted_speed, cfg)
+            solver.step(st, control=Control(task.action_to_velocity(a, st.x[m.handle], cfg)))
+        sec = time.perf_counter() - t0
+        return dict(integrator=name, substeps=n, h=solver.h, seconds=sec,
+                    drape_distance=float(task.mean_distance(st.x, target)),
+                    coverage=float(task.sphere_coverage(st.x, cfg.sphere_center, cfg.sphere_radius,
+                                                        0.02, dirs)),
+                    max_strain=float(max_strain(m, st)),
+                    torn=int(round(m.n_springs - st.alive.sum())), finite=st.is_finite())
+
+    steps = cfg.reference_steps
+    ref = run("rk4", ref_substeps, steps)
+    ref["integrator"], ref["seconds"] = "rk4 (reference)", math.nan
+    rows = [ref]
+    log(f"drag scene reference: {ref}")
     for name, subs in sweep.items():
-        simulate(scene, name, subs[0], DT, drag_control)  # warm-up for this scene's signature
+        run(name, subs[0], 1)  # warm-up for this scene's signature
         for n in subs:
-            st, sec = simulate(scene, name, n, t_end, drag_control)
-            q = drag_quantities(scene, st)
-            rows.append(dict(integrator=name, substeps=n, h=DT / n, seconds=sec, **q))
-            log(f"  {name:15s} n={n:5d} " + " ".join(f"{k}={v:.4g}" for k, v in q.items()))
-    return rows
+            rows.append(run(name, n, steps))
+            log("  " + " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                                for k, v in rows[-1].items()))
+    return rows, steps * cfg.dt
 
 
 def plot(points, path: Path, title: str) -> None:
@@ -246,11 +268,11 @@ def main(argv=None) -> None:
     register_generic()
     if args.quick:
         rows = cols = 8
-        sweep = {k: v[:3] if k not in ("implicit_euler", "xpbd") else v[-3:] for k, v in SWEEP.items()}
-        ref_sub, repeats, t_drag = 1000, 1, 2.0
+        sweep = {k: v[:3] if k not in ("implicit_euler", "xpbd") else v[-4:-1] for k, v in SWEEP.items()}
+        ref_sub, repeats = 1000, 1
     else:
         rows = cols = 16
-        sweep, ref_sub, repeats, t_drag = SWEEP, REF_SUBSTEPS, 3, 3.0
+        sweep, ref_sub, repeats = SWEEP, REF_SUBSTEPS, 5
     repeats = args.repeats or repeats
     cmd = "python -m cloth_env.bench.accuracy" + (" --quick" if args.quick else "")
     threads = os.environ.get("NUMBA_NUM_THREADS", "default")
@@ -267,8 +289,10 @@ def main(argv=None) -> None:
             w.writerow(["smooth", p.integrator, p.substeps, f"{p.h:.6g}", f"{p.error:.6e}", f"{p.seconds:.6g}"])
     plot(points, out / "accuracy.png", f"Work-precision, {rows}x{cols} cloth swinging 1 s")
 
-    drag = drag_comparison(drag_scene(rows, cols), {k: (v[0], v[-1]) for k, v in sweep.items()},
-                           ref_sub, t_drag)
+    drag_sweep = {k: v for k, v in DRAG_SWEEP.items() if k in sweep}
+    if args.quick:
+        drag_sweep = {k: v[:1] for k, v in drag_sweep.items()}
+    drag, t_drag = drag_comparison(drag_sweep, 400 if args.quick else REF_SUBSTEPS)
     with open(out / "accuracy_drag.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(drag[0]))
         w.writeheader()
@@ -298,12 +322,15 @@ def main(argv=None) -> None:
         t0 = time_for_error(points, base, target)
         cells = [f"{time_for_error(points, n, target) / t0:.2f}" for n in sweep]
         lines.append(f"| {target:.1e} (semi-implicit: {t0 * 1e3:.1f} ms) | " + " | ".join(cells) + " |")
-    lines += ["", f"Drag scene ({t_drag:g} s scripted drag over the sphere, contact + tearing): "
-              "quantities at the end against the RK4 reference.", "",
-              "| integrator | h (s) | mean height (m) | coverage | max strain | torn | time (ms) |",
-              "|---|---|---|---|---|---|---|"]
+    lines += ["", f"Default ClothDrag-v0 scene (16×16, contact + tearing), {t_drag:g} s of the env's "
+              "scripted drape from its settled start: final quantities against the RK4 reference. "
+              "Contact and tearing are not smooth, so these do not converge pointwise; "
+              "substeps '—' = the env's default (auto from the stability bound).", "",
+              "| integrator | substeps / 0.05 s | drape distance to env target (m) | coverage | "
+              "max strain | torn | time (ms) |", "|---|---|---|---|---|---|---|"]
     for r in drag:
-        lines.append(f"| {r['integrator']} | {r['h']:.3g} | {r['mean_height']:.4f} | {r['coverage']:.3f} | "
+        n = "—" if r["substeps"] is None else r["substeps"]
+        lines.append(f"| {r['integrator']} | {n} | {r['drape_distance']:.4f} | {r['coverage']:.3f} | "
                      f"{r['max_strain']:.3f} | {r['torn']} | {r['seconds'] * 1e3:.0f} |")
     (out / "accuracy.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

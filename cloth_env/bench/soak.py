@@ -27,10 +27,12 @@ import numpy as np
 ENV_ID = "cloth_env:ClothDrag-v0"
 
 # Env constructor arguments per scene (the env's own names; see cloth_env/envs).
+# The stiff scene (100× the default springs) uses implicit Euler: one solve per control step
+# instead of 10× the semi-implicit substeps; it also observes velocities.
 SCENES = {
     "default": {},
-    "stiff": {"stiffness": 1e4},
-    "heavy tearing": {"tear_force": 0.5},
+    "stiff": {"stiffness": (1e4, 5e3, 1e3), "integrator": "implicit_euler", "observe_velocities": True},
+    "heavy tearing": {"max_force": 1.2},
 }
 
 POLICIES = ("random", "bang-bang", "corner-hold", "yank")
@@ -69,12 +71,8 @@ def make_policy(kind: str, space, rng: np.random.Generator):
 
 
 def diverged(info: dict) -> bool:
-    """Whether the env reports that the episode ended because the state became non-finite."""
-    for key in ("diverged", "nonfinite", "unstable"):
-        if info.get(key):
-            return True
-    reason = str(info.get("termination_reason", info.get("terminated_by", ""))).lower()
-    return any(w in reason for w in ("diverg", "nonfinite", "non-finite", "nan", "unstab"))
+    """Whether the env ended the episode because the state became non-finite."""
+    return bool(info.get("instability", False))
 
 
 def _check_obs(env, obs, counts: dict) -> None:

@@ -147,24 +147,8 @@ class ClothDragEnv(gym.Env):
     # -- Gymnasium API ------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = sorted(set(options) - {"handle_offset", "velocity_noise"})
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; allowed: handle_offset, velocity_noise")
-        cfg, n = self.cfg, self.model.n_particles
-        a = cfg.start_offset
-        if "handle_offset" in options:
-            offset = np.asarray(options["handle_offset"], dtype=np.float64)
-            if offset.shape != (3,) or not np.all(np.isfinite(offset)) or np.any(np.abs(offset) > 0.1):
-                raise ValueError("options['handle_offset'] must be 3 finite values in [-0.1, 0.1] m")
-        else:
-            offset = self.np_random.uniform(-a, a, 3)
-        if "velocity_noise" in options:
-            noise = np.asarray(options["velocity_noise"], dtype=np.float64)
-            if noise.shape != (n, 3) or not np.all(np.isfinite(noise)):
-                raise ValueError(f"options['velocity_noise'] must be a finite ({n}, 3) array (m/s)")
-        else:
-            noise = self.np_random.normal(0.0, cfg.start_velocity_noise, (n, 3))
+        cfg = self.cfg
+        offset, noise = task.start_noise(self.np_random, cfg, options)  # shared with the vector env
         self.state = task.start_state(cfg, self.solver, offset, noise)
         self._steps = 0
         self._torn_total = 0
@@ -226,6 +210,7 @@ class ClothDragEnv(gym.Env):
         """Everything the dynamics depend on, as a picklable dict of copies."""
         return {"cloth": self.state.to_dict(), "steps": self._steps, "torn_total": self._torn_total,
                 "gust": self._gust.copy(), "dead": self._dead, "last_obs": self._last_obs.copy(),
+                "last_metrics": dict(self._last_metrics),
                 "rng": self.np_random.bit_generator.state}
 
     def set_state(self, s: dict) -> None:

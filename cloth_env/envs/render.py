@@ -14,8 +14,8 @@ import numpy as np
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
-_EYE = np.array([0.95, 1.1, 0.75])
-_LOOK_AT = np.array([0.25, 0.18, 0.22])
+_EYE = np.array([-0.6, 1.0, 0.7])
+_LOOK_AT = np.array([0.25, 0.2, 0.2])
 _LIGHT = np.array([0.4, 0.6, 1.0]) / np.linalg.norm([0.4, 0.6, 1.0])
 _FRONT, _BACK = np.array([60, 110, 220]), np.array([230, 140, 60])
 _SKY, _GROUND, _GRID = (235, 238, 242), (190, 196, 186), (165, 172, 160)
@@ -30,7 +30,8 @@ def _import_pygame():
 
 
 class ClothRenderer:
-    def __init__(self, model, cfg, mode: str = "rgb_array", size=(480, 360), fps: int = 20) -> None:
+    def __init__(self, model, cfg, mode: str = "rgb_array", size=(480, 360), fps: int = 20,
+                 eye=_EYE, look_at=_LOOK_AT) -> None:
         self.pygame = pg = _import_pygame()
         self.mode, self.size, self.fps = mode, (int(size[0]), int(size[1])), fps
         self.model, self.cfg = model, cfg
@@ -42,14 +43,19 @@ class ClothRenderer:
         edges = lambda q: [index[tuple(sorted((int(q[i]), int(q[(i + 1) % 4]))))] for i in range(4)]  # noqa: E731
         self.quad_springs = np.array([edges(q) for q in self.quads])
         # Camera basis (right, up, forward) and focal length in pixels.
-        f = _LOOK_AT - _EYE
+        self.eye = np.asarray(eye, dtype=np.float64)
+        f = np.asarray(look_at, dtype=np.float64) - self.eye
         f /= np.linalg.norm(f)
         right = np.cross(f, [0.0, 0.0, 1.0])
         right /= np.linalg.norm(right)
         self.basis = np.stack([right, np.cross(right, f), f])
         self.focal = 1.9 * self.size[0] / 2
+        # The camera is fixed: project the ground and its grid lines once.
         g = np.linspace(-0.5, 1.1, 9)
-        self.grid = [((a, -0.5, 0.0), (a, 1.1, 0.0)) for a in g] + [((-0.5, a, 0.0), (1.1, a, 0.0)) for a in g]
+        lines = [((a, -0.5, 0.0), (a, 1.1, 0.0)) for a in g] + [((-0.5, a, 0.0), (1.1, a, 0.0)) for a in g]
+        self.grid = self.project(np.array(lines, float))[0].tolist()
+        ground = np.array([(-0.5, -0.5, 0), (1.1, -0.5, 0), (1.1, 1.1, 0), (-0.5, 1.1, 0)], float)
+        self.ground = self.project(ground)[0].tolist()
         self.window = self.clock = None
         if mode == "human":
             pg.display.init()
@@ -60,7 +66,7 @@ class ClothRenderer:
 
     def project(self, p: np.ndarray):
         """World points (..., 3) → pixel coordinates (..., 2) and depth (...)."""
-        q = (np.asarray(p, dtype=np.float64) - _EYE) @ self.basis.T
+        q = (np.asarray(p, dtype=np.float64) - self.eye) @ self.basis.T
         depth = np.maximum(q[..., 2], 1e-3)
         w, h = self.size
         xy = np.stack([w / 2 + self.focal * q[..., 0] / depth, h / 2 - self.focal * q[..., 1] / depth], -1)
@@ -69,10 +75,8 @@ class ClothRenderer:
     def draw(self, x: np.ndarray, alive: np.ndarray):
         pg, s, cfg = self.pygame, self.surface, self.cfg
         s.fill(_SKY)
-        ground = np.array([(-0.5, -0.5, 0), (1.1, -0.5, 0), (1.1, 1.1, 0), (-0.5, 1.1, 0)], float)
-        pg.draw.polygon(s, _GROUND, self.project(ground)[0].tolist())
-        for a, b in self.grid:
-            (pa, pb), _ = self.project(np.array([a, b], float))
+        pg.draw.polygon(s, _GROUND, self.ground)
+        for pa, pb in self.grid:
             pg.draw.line(s, _GRID, pa, pb)
 
         pts, depth = self.project(x)
@@ -88,14 +92,15 @@ class ClothRenderer:
 
         center = np.asarray(cfg.sphere_center)
         (sc,), (sd,) = self.project(center[None])
-        order = np.argsort(-qdepth, kind="stable")
-        sphere_drawn = False
-        for i in order:
-            if not sphere_drawn and qdepth[i] < sd:
+        order = np.argsort(-qdepth, kind="stable")  # painter's algorithm: far to near
+        n_behind = int(np.sum(qdepth > sd))  # quads farther than the sphere centre go first
+        polys = pts[quads[order]].tolist()  # one conversion, not one per quad
+        cols = colors[order].astype(int).tolist()
+        for i, (poly, col) in enumerate(zip(polys, cols)):
+            if i == n_behind:
                 self._sphere(sc, sd)
-                sphere_drawn = True
-            pg.draw.polygon(s, colors[i].astype(int).tolist(), pts[quads[i]].tolist())
-        if not sphere_drawn:
+            pg.draw.polygon(s, col, poly)
+        if n_behind >= len(polys):
             self._sphere(sc, sd)
         for p, col in ((self.model.pinned[0], (40, 40, 40)), (self.model.handle, (220, 30, 30))):
             pg.draw.circle(s, col, pts[p].tolist(), 5)
@@ -106,7 +111,9 @@ class ClothRenderer:
             pg.display.flip()
             self.clock.tick(self.fps)
             return None
-        return np.transpose(pg.surfarray.array3d(s), (1, 0, 2))
+        # tobytes + frombuffer is ≈10× faster than surfarray.array3d's per-pixel copy.
+        w, h = self.size
+        return np.frombuffer(pg.image.tobytes(s, "RGB"), dtype=np.uint8).reshape(h, w, 3).copy()
 
     def _sphere(self, c, depth):
         pg, r = self.pygame, self.focal * self.cfg.sphere_radius / depth

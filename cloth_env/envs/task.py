@@ -52,6 +52,7 @@ class TaskConfig:
     damping: tuple = (0.01, 0.005, 0.002)  # N·s/m
     sphere_center: tuple = (0.25, 0.22, 0.12)
     sphere_radius: float = 0.12
+    sphere: bool = True  # False: no sphere in the physics (cost benchmarks); metrics keep its place
     friction: float = 0.8  # sphere and ground
     max_force: float | None = 2.2  # tearing force (N); None disables tearing
     drag: float | None = 0.1
@@ -92,6 +93,8 @@ class TaskConfig:
             set_(name, v)
         if self.stiffness[0] <= 0:
             raise ValueError(f"stiffness[0] (structural) must be > 0, got {self.stiffness[0]}")
+        if not isinstance(self.sphere, (bool, np.bool_)):
+            raise ValueError(f"sphere must be True or False, got {self.sphere!r}")
         set_("sphere_center", tuple(float(a) for a in check.vector("sphere_center", self.sphere_center)))
         lo = check.vector("workspace_low", self.workspace_low)
         hi = check.vector("workspace_high", self.workspace_high)
@@ -141,7 +144,7 @@ def build_scene(cfg: TaskConfig) -> Scene:
                              origin=(0.0, 0.0, cfg.pin_height), structural=fam[0], shear=fam[1],
                              bending=fam[2], pinned=("top_left",), handle="top_right")
     colliders = (Plane((0.0, 0.0, 1.0), 0.0, cfg.friction),
-                 Sphere(cfg.sphere_center, cfg.sphere_radius, cfg.friction))
+                 Sphere(cfg.sphere_center, cfg.sphere_radius, cfg.friction))[:2 if cfg.sphere else 1]
     wind = None if cfg.wind is None else Wind(cfg.wind, cfg.gust_std, cfg.gust_tau)
     tearing = None if cfg.max_force is None else Tearing(max_force=cfg.max_force)
     return Scene(model, drag=cfg.drag, wind=wind, colliders=colliders, tearing=tearing)
@@ -157,8 +160,9 @@ def clip_handle_velocity(handle: np.ndarray, velocity: np.ndarray, cfg: TaskConf
     """Largest part of ``velocity`` (..., 3) that keeps the handle inside the workspace box after
     one control step (per axis: the handle stops at the wall)."""
     lo, hi = np.asarray(cfg.workspace_low), np.asarray(cfg.workspace_high)
-    target = np.clip(handle + velocity * cfg.dt, lo, hi)
-    return (target - handle) / cfg.dt
+    target = handle + velocity * cfg.dt
+    inside = (target >= lo) & (target <= hi)  # leave these axes exact (no round-trip round-off)
+    return np.where(inside, velocity, (np.clip(target, lo, hi) - handle) / cfg.dt)
 
 
 def action_to_velocity(action: np.ndarray, handle: np.ndarray, cfg: TaskConfig) -> np.ndarray:
@@ -231,14 +235,47 @@ def settled_state(cfg: TaskConfig) -> ClothState:
 
 def start_state(cfg: TaskConfig, solver: Solver, handle_offset, velocity_noise) -> ClothState:
     """Settled cloth + free-particle velocity noise (N, 3), then the handle moved by
-    ``handle_offset`` (3,) over OFFSET_STEPS control steps (slowly, so nothing tears)."""
+    ``handle_offset`` (3,) over OFFSET_STEPS control steps (slowly, so nothing tears).
+
+    With a batched ``solver`` (batch B): ``handle_offset`` (B, 3), ``velocity_noise`` (B, N, 3)."""
     state = settled_state(cfg)
+    if solver.batch is not None:  # one settled cloth per batch entry
+        b = solver.batch
+        state = ClothState(x=np.repeat(state.x[None], b, 0), v=np.repeat(state.v[None], b, 0),
+                           alive=np.repeat(state.alive[None], b, 0), t=np.zeros(b))
     state.v += np.asarray(velocity_noise, dtype=np.float64) * (solver.model.inv_mass > 0)[:, None]
     vel = np.asarray(handle_offset, dtype=np.float64) / (OFFSET_STEPS * cfg.dt)
     for _ in range(OFFSET_STEPS):
         solver.step(state, control=Control(handle_velocity=vel))
     state.t[...] = 0.0
     return state
+
+
+RESET_OPTIONS = ("handle_offset", "velocity_noise")
+
+
+def start_noise(rng: np.random.Generator, cfg: TaskConfig, options: dict | None = None):
+    """(handle_offset (3,), velocity_noise (N, 3)) of one reset: from ``options`` when given
+    (checked), else drawn from ``rng`` — offset first, then noise, so a vector env with one
+    generator per sub-env reproduces the single env exactly."""
+    options = dict(options or {})
+    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; allowed: {', '.join(RESET_OPTIONS)}")
+    n, a = cfg.n_particles, cfg.start_offset
+    if "handle_offset" in options:
+        offset = np.asarray(options["handle_offset"], dtype=np.float64)
+        if offset.shape != (3,) or not np.all(np.isfinite(offset)) or np.any(np.abs(offset) > 0.1):
+            raise ValueError("options['handle_offset'] must be 3 finite values in [-0.1, 0.1] m")
+    else:
+        offset = rng.uniform(-a, a, 3)
+    if "velocity_noise" in options:
+        noise = np.asarray(options["velocity_noise"], dtype=np.float64)
+        if noise.shape != (n, 3) or not np.all(np.isfinite(noise)):
+            raise ValueError(f"options['velocity_noise'] must be a finite ({n}, 3) array (m/s)")
+    else:
+        noise = rng.normal(0.0, cfg.start_velocity_noise, (n, 3))
+    return offset, noise
 
 
 @lru_cache(maxsize=16)

@@ -59,5 +59,6 @@ njit_noalias = numba.njit(pipeline_class=_NoAliasCompiler, **_INTERNAL, **_FAST)
 a ``prange`` region (≈1 µs per region, ≈10 µs with 2 busy threads). Callers must pass distinct,
 non-overlapping arrays; the kernels that use it only receive buffers the solver allocated."""
 
-njit_fma = numba.njit(**_INTERNAL, **_FAST)
-"""Device helper of the ``njit_noalias`` kernels (same floating-point flags)."""
+njit_fma = numba.njit(forceinline=True, **_INTERNAL, **_FAST)
+"""Device helper of the ``njit_noalias`` kernels: same floating-point flags, always inlined (a
+call left in a loop keeps it scalar; LLVM's cost model declined to inline the tearing variant)."""

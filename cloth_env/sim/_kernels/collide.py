@@ -61,57 +61,83 @@ def _round(px, py, pz, vx, vy, vz, cx, cy, cz, r, mu):
 
 
 @njit
+def plane_contact(px, py, pz, vx, vy, vz, row):
+    """One plane ``[nx ny nz offset mu]``."""
+    nx = row[0]
+    ny = row[1]
+    nz = row[2]
+    phi = nx * px + ny * py + nz * pz - row[3]
+    if phi < 0.0:
+        return _contact(px, py, pz, vx, vy, vz, nx, ny, nz, phi, row[4])
+    return px, py, pz, vx, vy, vz
+
+
+@njit
+def sphere_contact(px, py, pz, vx, vy, vz, row):
+    """One sphere ``[cx cy cz r mu]``."""
+    return _round(px, py, pz, vx, vy, vz, row[0], row[1], row[2], row[3], row[4])
+
+
+@njit
+def capsule_contact(px, py, pz, vx, vy, vz, row):
+    """One capsule ``[ax ay az bx by bz r mu]``: a sphere around the nearest point of the segment."""
+    ax = row[0]
+    ay = row[1]
+    az = row[2]
+    abx = row[3] - ax
+    aby = row[4] - ay
+    abz = row[5] - az
+    ab2 = abx * abx + aby * aby + abz * abz
+    t = 0.0
+    if ab2 > 1e-24:
+        t = ((px - ax) * abx + (py - ay) * aby + (pz - az) * abz) / ab2
+        t = min(max(t, 0.0), 1.0)
+    return _round(px, py, pz, vx, vy, vz, ax + t * abx, ay + t * aby, az + t * abz, row[6], row[7])
+
+
+@njit
+def box_contact(px, py, pz, vx, vy, vz, row):
+    """One axis-aligned box ``[cx cy cz hx hy hz mu]``."""
+    qx = px - row[0]
+    qy = py - row[1]
+    qz = pz - row[2]
+    ex = row[3] - abs(qx)
+    ey = row[4] - abs(qy)
+    ez = row[5] - abs(qz)
+    if ex > 0.0 and ey > 0.0 and ez > 0.0:
+        # Leave through the nearest face.
+        nx = 0.0
+        ny = 0.0
+        nz = 0.0
+        if ex <= ey and ex <= ez:
+            nx = 1.0 if qx >= 0.0 else -1.0
+            e = ex
+        elif ey <= ez:
+            ny = 1.0 if qy >= 0.0 else -1.0
+            e = ey
+        else:
+            nz = 1.0 if qz >= 0.0 else -1.0
+            e = ez
+        return _contact(px, py, pz, vx, vy, vz, nx, ny, nz, -e, row[6])
+    return px, py, pz, vx, vy, vz
+
+
+@njit
 def collide_point(px, py, pz, vx, vy, vz, planes, spheres, capsules, boxes):
+    """All colliders in order: planes, spheres, capsules, boxes. Each argument is a packed array
+    (one row per collider), a tuple of such rows, or None (kind absent, compiled out)."""
     if planes is not None:
-        for c in range(planes.shape[0]):
-            nx = planes[c, 0]
-            ny = planes[c, 1]
-            nz = planes[c, 2]
-            phi = nx * px + ny * py + nz * pz - planes[c, 3]
-            if phi < 0.0:
-                px, py, pz, vx, vy, vz = _contact(px, py, pz, vx, vy, vz, nx, ny, nz, phi, planes[c, 4])
+        for row in planes:
+            px, py, pz, vx, vy, vz = plane_contact(px, py, pz, vx, vy, vz, row)
     if spheres is not None:
-        for c in range(spheres.shape[0]):
-            px, py, pz, vx, vy, vz = _round(px, py, pz, vx, vy, vz, spheres[c, 0], spheres[c, 1],
-                                            spheres[c, 2], spheres[c, 3], spheres[c, 4])
+        for row in spheres:
+            px, py, pz, vx, vy, vz = sphere_contact(px, py, pz, vx, vy, vz, row)
     if capsules is not None:
-        for c in range(capsules.shape[0]):
-            ax = capsules[c, 0]
-            ay = capsules[c, 1]
-            az = capsules[c, 2]
-            abx = capsules[c, 3] - ax
-            aby = capsules[c, 4] - ay
-            abz = capsules[c, 5] - az
-            ab2 = abx * abx + aby * aby + abz * abz
-            t = 0.0
-            if ab2 > 1e-24:
-                t = ((px - ax) * abx + (py - ay) * aby + (pz - az) * abz) / ab2
-                t = min(max(t, 0.0), 1.0)
-            px, py, pz, vx, vy, vz = _round(px, py, pz, vx, vy, vz, ax + t * abx, ay + t * aby,
-                                            az + t * abz, capsules[c, 6], capsules[c, 7])
+        for row in capsules:
+            px, py, pz, vx, vy, vz = capsule_contact(px, py, pz, vx, vy, vz, row)
     if boxes is not None:
-        for c in range(boxes.shape[0]):
-            qx = px - boxes[c, 0]
-            qy = py - boxes[c, 1]
-            qz = pz - boxes[c, 2]
-            ex = boxes[c, 3] - abs(qx)
-            ey = boxes[c, 4] - abs(qy)
-            ez = boxes[c, 5] - abs(qz)
-            if ex > 0.0 and ey > 0.0 and ez > 0.0:
-                # Leave through the nearest face.
-                nx = 0.0
-                ny = 0.0
-                nz = 0.0
-                if ex <= ey and ex <= ez:
-                    nx = 1.0 if qx >= 0.0 else -1.0
-                    e = ex
-                elif ey <= ez:
-                    ny = 1.0 if qy >= 0.0 else -1.0
-                    e = ey
-                else:
-                    nz = 1.0 if qz >= 0.0 else -1.0
-                    e = ez
-                px, py, pz, vx, vy, vz = _contact(px, py, pz, vx, vy, vz, nx, ny, nz, -e, boxes[c, 6])
+        for row in boxes:
+            px, py, pz, vx, vy, vz = box_contact(px, py, pz, vx, vy, vz, row)
     return px, py, pz, vx, vy, vz
 
 

@@ -32,27 +32,37 @@ PAD_ROWS = 2
 
 @njit_fma
 def _slot(i, q, x, y, z, vx, vy, vz, rest, k, nu, alive, g, max_force, max_strain):
+    """Slot ``i`` of one direction, spring ``i → q``: the formula and tearing of ``springs.py``;
+    stores ``g = f/|d|`` (the force on ``i`` is ``g·d``)."""
     dx = x[q] - x[i]
     dy = y[q] - y[i]
     dz = z[q] - z[i]
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
     inv = 1.0 / length if length > 1e-12 else 0.0
     dvu = ((vx[q] - vx[i]) * dx + (vy[q] - vy[i]) * dy + (vz[q] - vz[i]) * dz) * inv
-    f = (k[i] * (length - rest[i]) + nu[i] * dvu) * alive[i]
+    al = alive[i]
+    f = (k[i] * (length - rest[i]) + nu[i] * dvu) * al
+    # Tearing as selects and unconditional stores (a store inside a branch kept the loop scalar).
     if max_force is not None:
-        if abs(f) > max_force:
-            alive[i] = 0.0
-            f = 0.0
+        keep = not abs(f) > max_force  # (a NaN force does not tear, as in springs.py)
+        al = al if keep else 0.0
+        f = f if keep else 0.0
+        alive[i] = al
     if max_strain is not None:
-        if alive[i] > 0.0 and length - rest[i] > max_strain * rest[i]:
-            alive[i] = 0.0
-            f = 0.0
+        keep = not ((al > 0.0) & (length - rest[i] > max_strain * rest[i]))  # `&`: no branch
+        al = al if keep else 0.0
+        f = f if keep else 0.0
+        alive[i] = al
     g[i] = f * inv
 
 
 @njit_noalias
 def _springs(lo, hi, cols, x, y, z, vx, vy, vz, rest, k, nu, alive, g, max_force, max_strain):
-    """Pass 1 over particles ``lo..hi``: ``g`` of the six slots starting at each particle."""
+    """Pass 1 over particles ``lo..hi``: ``g`` of the six slots starting at each particle.
+
+    Indices are unsigned: Numba wraps negative signed indices with a select, which turns the
+    neighbour loads ``i + offset`` into gathers; unsigned ones stay contiguous vector loads.
+    """
     c = np.uint64(cols)
     one = np.uint64(1)
     two = np.uint64(2)
@@ -86,9 +96,11 @@ def _gather(i, x, g, cols):
 
 @njit_noalias
 def _update(lo, hi, cols, x, y, z, vx, vy, vz, g, mass, inv_mass, gravity, h, drag, wind, b,
-            xn, yn, zn, vxn, vyn, vzn):
-    """Pass 2 over particles ``lo..hi`` of cloth ``b``: ``v += h F/m``, ``x += h v`` into the
-    other buffer. ``wind[b]`` is the cloth's force per unit mass."""
+            planes, spheres, capsules, boxes, xn, yn, zn, vxn, vyn, vzn):
+    """Pass 2 over particles ``lo..hi`` of cloth ``b``: ``v += h F/m``, ``x += h v``, contacts of
+    free particles, into the other buffer. ``wind[b]`` is the cloth's force per unit mass.
+    Colliders come as tuples of rows: a fixed count per kind unrolls, so the contact code
+    becomes selects and the loop stays vectorised."""
     gx = gravity[0]
     gy = gravity[1]
     gz = gravity[2]
@@ -109,27 +121,25 @@ def _update(lo, hi, cols, x, y, z, vx, vy, vz, g, mass, inv_mass, gravity, h, dr
         ux = vx[i] + h * im * fx
         uy = vy[i] + h * im * fy
         uz = vz[i] + h * im * fz
-        xn[i] = x[i] + h * ux
-        yn[i] = y[i] + h * uy
-        zn[i] = z[i] + h * uz
+        px = x[i] + h * ux
+        py = y[i] + h * uy
+        pz = z[i] + h * uz
+        if planes is not None or spheres is not None or capsules is not None or boxes is not None:
+            cx, cy, cz, wx, wy, wz = collide_point(px, py, pz, ux, uy, uz, planes, spheres, capsules,
+                                                   boxes)
+            free = im > 0.0  # kinematic particles ignore colliders
+            px = cx if free else px
+            py = cy if free else py
+            pz = cz if free else pz
+            ux = wx if free else ux
+            uy = wy if free else uy
+            uz = wz if free else uz
+        xn[i] = px
+        yn[i] = py
+        zn[i] = pz
         vxn[i] = ux
         vyn[i] = uy
         vzn[i] = uz
-
-
-@njit
-def _collide(lo, hi, x, y, z, vx, vy, vz, inv_mass, planes, spheres, capsules, boxes):
-    """Contacts of the free particles ``lo..hi`` (a separate pass keeps pass 2 branch-free)."""
-    for i in range(lo, hi):
-        if inv_mass[i] > 0.0:
-            px, py, pz, ux, uy, uz = collide_point(x[i], y[i], z[i], vx[i], vy[i], vz[i],
-                                                   planes, spheres, capsules, boxes)
-            x[i] = px
-            y[i] = py
-            z[i] = pz
-            vx[i] = ux
-            vy[i] = uy
-            vz[i] = uz
 
 
 @njit
@@ -184,9 +194,8 @@ def run_semi_implicit_grid(b0, b1, n_sub, h, x, v, alive, block, first, cols, sl
         for b in range(b0, b1):
             lo = b * block + first
             _update(lo, lo + n_real, cols, xs[0], xs[1], xs[2], vs[0], vs[1], vs[2], g, mass, inv_mass,
-                    gravity, h, drag, wind, b, xn[0], xn[1], xn[2], vn[0], vn[1], vn[2])
-            _collide(lo, lo + n_real, xn[0], xn[1], xn[2], vn[0], vn[1], vn[2], inv_mass, planes,
-                     spheres, capsules, boxes)
+                    gravity, h, drag, wind, b, planes, spheres, capsules, boxes, xn[0], xn[1], xn[2],
+                    vn[0], vn[1], vn[2])
         xs, xn = xn, xs
         vs, vn = vn, vs
     _copy_out(b0, b1, block, first, n_real, n_springs, x, v, alive, xs, vs, alive_slots, slot_dir,
@@ -266,6 +275,8 @@ class GridLayout:
     def run(self, n_sub, h, x, v, alive, gravity, drag, wind, planes, spheres, capsules, boxes,
             max_force, max_strain) -> None:
         """Advance ``x, v`` (``(batch·n, 3)``) and ``alive`` (``(batch·n_springs,)``) in place."""
+        planes, spheres, capsules, boxes = (None if c is None else tuple(c)
+                                            for c in (planes, spheres, capsules, boxes))
         args = (n_sub, h, x, v, alive, self.block, self.first, self.cols, self.slot_dir, self.slot_idx,
                 self.xa, self.va, self.xb, self.vb, self.rest, self.k, self.nu, self.alive, self.g,
                 self.mass, self.inv_mass, gravity, drag, wind, planes, spheres, capsules, boxes,

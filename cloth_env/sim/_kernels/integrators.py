@@ -23,10 +23,10 @@ from .collide import collide
 from .integrate import accelerations
 from .springs import spring_forces
 
-# Implicit Euler: conjugate gradient stops when ||r||₂ ≤ CG_RTOL·||b||₂ (true residual of the
-# filtered system) or after CG_MAX_ITER iterations (then the current iterate is used: CG
-# iterates decrease the A-norm error monotonically, so a truncated solve is still a damped
-# step). Compile-time constants: numba's cache freezes them, edit this file to change them.
+# Implicit Euler: conjugate gradient stops when ||r||₂ ≤ CG_RTOL·||b||₂ (CG's updated residual
+# of the filtered system) or after CG_MAX_ITER iterations (then the current iterate is used; CG
+# iterates reduce the A-norm error monotonically). Compile-time constants: numba's cache
+# freezes them, edit this file to change them.
 CG_RTOL = 1e-8
 CG_MAX_ITER = 2000
 

@@ -1,0 +1,378 @@
+"""Throughput of ClothDrag-v0: every way to run N envs, the batched kernel, first-step latency,
+and what each scene feature costs inside the native vector env.
+
+1. env-steps/s (and physics substeps/s = env-steps/s × substeps per control step) of: a Python
+   loop over N single envs, Gymnasium ``SyncVectorEnv`` and ``AsyncVectorEnv``, SB3
+   ``SubprocVecEnv``, the native ``ClothDragVectorEnv`` and its SB3 adapter. Same seeds and the
+   same uniform random actions for all, so every backend simulates the same episodes (autoresets
+   included: a random policy tears the cloth often). Backends are timed round-robin within each
+   repeat, so machine load drifts over all of them alike; figures are medians over repeats.
+   Process backends (one worker per env) are not run above ``--max-procs`` workers.
+2. Kernel: ns per spring-substep of one batched ``Solver.step`` on the env's scene and on the same
+   cloth without colliders and tearing, where the plain NumPy step of ``_numpy_step.py`` (the
+   baseline of ``bench.kernel``) applies.
+3. First ``gym.make`` + ``reset`` + ``step`` in a fresh process, with the Numba cache warm and cold
+   (empty ``NUMBA_CACHE_DIR``), and where the warm time goes (cProfile, separate process).
+4. Per-feature cost in the native vector env (env kwargs): full scene (sphere, tearing, wind
+   gusts) against the scene without each of them; slow actions (|v| ≤ 0.2 m/s), so no variant
+   tears and all run the same episodes.
+
+    python -m cloth_env.bench.throughput            # num_envs 1, 4, 16, 64
+    python -m cloth_env.bench.throughput --quick    # num_envs 1, 4, 16, fewer repeats
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+ENV_ID = "cloth_env:ClothDrag-v0"
+NUM_ENVS = (1, 4, 16, 64)
+
+
+# -- 1. backends ------------------------------------------------------------------------------------
+class _Loop:
+    """N single envs stepped one after another, reset by hand (what a first script does)."""
+
+    def __init__(self, n, kwargs):
+        import gymnasium as gym
+        self.envs = [gym.make(ENV_ID, **kwargs) for _ in range(n)]
+
+    def reset(self, seed):
+        for i, e in enumerate(self.envs):
+            e.reset(seed=seed + i)
+
+    def step(self, actions):
+        for e, a in zip(self.envs, actions):
+            _, _, term, trunc, _ = e.step(a)
+            if term or trunc:
+                e.reset()
+
+    def close(self):
+        for e in self.envs:
+            e.close()
+
+
+class _Gym:
+    def __init__(self, venv):
+        self.venv = venv
+
+    def reset(self, seed):
+        self.venv.reset(seed=seed)
+
+    def step(self, actions):
+        self.venv.step(actions)
+
+    def close(self):
+        self.venv.close()
+
+
+class _SB3:
+    def __init__(self, venv):
+        self.venv = venv
+
+    def reset(self, seed):
+        self.venv.seed(seed)
+        self.venv.reset()
+
+    def step(self, actions):
+        self.venv.step(actions)
+
+    def close(self):
+        self.venv.close()
+
+
+def _backends(n, max_procs, kwargs):
+    """name → builder; None where not run (too many worker processes)."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from cloth_env.envs.sb3_vec import ClothDragSB3VecEnv
+    from cloth_env.envs.vector import ClothDragVectorEnv
+
+    procs_ok = n <= max_procs
+    make = functools.partial(gym.make, ENV_ID, **kwargs)
+    return {
+        "single env, Python loop": lambda: _Loop(n, kwargs),
+        "Gymnasium SyncVectorEnv": lambda: _Gym(gym.make_vec(ENV_ID, n, vectorization_mode="sync", **kwargs)),
+        "Gymnasium AsyncVectorEnv": (lambda: _Gym(gym.vector.AsyncVectorEnv([make] * n, context="forkserver"))
+                                     ) if procs_ok else None,
+        "SB3 SubprocVecEnv": (lambda: _SB3(SubprocVecEnv([make] * n, start_method="forkserver"))
+                              ) if procs_ok else None,
+        "native ClothDragVectorEnv": lambda: _Gym(ClothDragVectorEnv(n, **kwargs)),
+        "native, SB3 adapter": lambda: _SB3(ClothDragSB3VecEnv(n, **kwargs)),
+    }
+
+
+def bench_backends(nums, repeats, env_steps, max_procs, kwargs=None):
+    kwargs = kwargs or {}
+    rows = []
+    for n in nums:
+        steps = max(2, env_steps // n)
+        rng = np.random.default_rng(0)
+        actions = rng.uniform(-1, 1, (repeats, steps, n, 3)).astype(np.float32)
+        built = {}
+        for name, build in _backends(n, max_procs, kwargs).items():
+            if build is None:
+                continue
+            b = built[name] = build()
+            b.reset(seed=0)
+            b.step(actions[0, 0])  # JIT (cache load) and worker start-up out of the timing
+        times = {name: [] for name in built}
+        for r in range(repeats):
+            for name, b in built.items():
+                t0 = time.perf_counter()
+                for a in actions[r]:
+                    b.step(a)
+                times[name].append((time.perf_counter() - t0) / (steps * n))
+        for b in built.values():
+            b.close()
+        for name in _backends(n, max_procs, kwargs):
+            t = times.get(name)
+            rows.append(dict(n=n, backend=name, steps_per_s=None if t is None else 1.0 / float(np.median(t))))
+        print(f"  num_envs={n}: done", file=sys.stderr, flush=True)
+    return rows
+
+
+# -- 2. kernel --------------------------------------------------------------------------------------
+def bench_kernel(batches, repeats):
+    from cloth_env.bench._numpy_step import NumpyStep
+    from cloth_env.envs import task
+    from cloth_env.sim import Scene, Solver
+
+    cfg = task.TaskConfig()
+    env_scene = task.build_scene(cfg)
+    bare = Scene(env_scene.model, drag=cfg.drag)  # same cloth, gravity, drag; no colliders, no tearing
+    s = env_scene.model.n_springs
+    runs = {}
+    for label, scene in (("env scene (ground + sphere + tearing)", env_scene), ("no colliders, no tearing", bare)):
+        for b in batches:
+            sol = Solver(scene, dt=cfg.dt, batch=b, on_nonfinite="flag")
+            st = sol.make_state()
+            st.x[...] = task.settled_state(cfg).x
+            sol.step(st)
+            runs[label, b] = (sol, st)
+    h = runs["no colliders, no tearing", batches[0]][0].h
+    numpy_step = NumpyStep(bare)
+    np_sub = 20
+    times = {k: [] for k in runs}
+    times["NumPy"] = []
+    for _ in range(repeats):
+        for key, (sol, start) in runs.items():
+            st = start.copy()
+            calls = max(1, round(16 / key[1]))
+            t0 = time.perf_counter()
+            for _ in range(calls):
+                sol.step(st)
+            times[key].append((time.perf_counter() - t0) / (calls * key[1] * sol.substeps * s))
+        start = runs["no colliders, no tearing", batches[0]][1]
+        x, v, alive = start.x[0].copy(), start.v[0].copy(), start.alive[0].copy()
+        t0 = time.perf_counter()
+        numpy_step.step(x, v, alive, h, np_sub)
+        times["NumPy"].append((time.perf_counter() - t0) / (np_sub * s))
+    med = {k: 1e9 * float(np.median(v)) for k, v in times.items()}
+    return med, s, runs["no colliders, no tearing", batches[0]][0].substeps
+
+
+# -- 3. first make + reset + step -------------------------------------------------------------------
+_FIRST = """
+import json, time, sys
+t0 = time.perf_counter()
+import gymnasium as gym, cloth_env
+t1 = time.perf_counter()
+env = gym.make("ClothDrag-v0")
+t2 = time.perf_counter()
+env.reset(seed=0)
+t3 = time.perf_counter()
+env.step(env.action_space.sample())
+t4 = time.perf_counter()
+print(json.dumps(dict(import_s=t1 - t0, make_s=t2 - t1, reset_s=t3 - t2, step_s=t4 - t3)))
+"""
+
+_PROFILE = """
+import cProfile, io, json, pstats
+pr = cProfile.Profile()
+pr.enable()
+import gymnasium as gym, cloth_env
+env = gym.make("ClothDrag-v0"); env.reset(seed=0); env.step(env.action_space.sample())
+pr.disable()
+st = pstats.Stats(pr)
+want = {"_settled": "settle the cloth (20 steps)", "_reference": "target drape (150 scripted steps)",
+        "_compile_for_args": "Numba: compile", "_load_overload": "Numba: load from cache",
+        "start_state": "reset motion (5 steps)", "__init__": "Solver.__init__ (pack + grid layout)"}
+out = {}
+for (file, line, fn), (cc, nc, tt, ct, callers) in st.stats.items():
+    if fn in want and (fn != "__init__" or file.endswith("solver.py")):
+        out[want[fn]] = out.get(want[fn], 0.0) + ct
+print(json.dumps(out))
+"""
+
+
+def bench_first(cold: bool):
+    def run(code, env):
+        out = subprocess.run([sys.executable, "-c", code], env={**os.environ, **env}, check=True,
+                             capture_output=True, text=True)
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    warm = run(_FIRST, {})
+    profile = run(_PROFILE, {})
+    cold_r = None
+    if cold:
+        with tempfile.TemporaryDirectory(prefix="cloth_numba_cold_") as cache:
+            cold_r = run(_FIRST, {"NUMBA_CACHE_DIR": cache})
+    return warm, cold_r, profile
+
+
+# -- 4. features in the vector env -----------------------------------------------------------------
+WIND = dict(wind=(0.0, 0.3, 0.0), gust_std=0.2)
+FEATURES = {
+    "full: sphere + tearing + wind gusts": dict(**WIND),
+    "no wind": dict(),
+    "no tearing": dict(max_force=None, **WIND),
+    "no sphere": dict(sphere=False, **WIND),
+    "none of the three": dict(max_force=None, sphere=False),
+    "tearing present but inert (max_force=inf), no sphere/wind": dict(max_force=float("inf"), sphere=False),
+}
+
+
+def bench_features(n, repeats, steps):
+    from cloth_env.envs.vector import ClothDragVectorEnv
+
+    envs = {name: ClothDragVectorEnv(n, **kw) for name, kw in FEATURES.items()}
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-0.1, 0.1, (repeats, steps, n, 3)).astype(np.float32)
+    for e in envs.values():
+        e.reset(seed=0)
+        e.step(actions[0, 0])
+    times = {k: [] for k in envs}
+    torn = {k: 0 for k in envs}
+    for r in range(repeats):
+        for name, e in envs.items():
+            t0 = time.perf_counter()
+            for a in actions[r]:
+                info = e.step(a)[4]
+                torn[name] += int(info["torn"].sum())
+            times[name].append((time.perf_counter() - t0) / steps)
+    return {k: (1e3 * float(np.median(v)), torn[k], envs[k].solver.substeps) for k, v in times.items()}
+
+
+def host_share(n, steps=10):
+    """Where a native step's time goes: the batched Solver.step vs everything else (task, resets)."""
+    from cloth_env.envs.vector import ClothDragVectorEnv
+
+    env = ClothDragVectorEnv(n)
+    env.reset(seed=0)
+    solver_t = [0.0]
+    inner = env.solver.step
+
+    def timed(*a, **k):
+        t0 = time.perf_counter()
+        out = inner(*a, **k)
+        solver_t[0] += time.perf_counter() - t0
+        return out
+
+    env.solver.step = timed
+    acts = np.random.default_rng(2).uniform(-1, 1, (steps, n, 3))
+    env.step(acts[0])
+    solver_t[0] = 0.0
+    t0 = time.perf_counter()
+    for a in acts:
+        env.step(a)
+    total = time.perf_counter() - t0
+    return 1e3 * total / steps, 1e3 * solver_t[0] / steps
+
+
+# -- main -------------------------------------------------------------------------------------------
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="num_envs 1, 4, 16; 3 repeats; no cold-cache run")
+    p.add_argument("--repeats", type=int, default=None, help="default 5, quick 3")
+    p.add_argument("--env-steps", type=int, default=None, help="env-steps per backend and repeat (default 128, quick 64)")
+    p.add_argument("--max-procs", type=int, default=16, help="largest worker count of the process backends")
+    p.add_argument("--num-envs", type=int, nargs="+", default=None, help="default 1 4 16 64 (quick 1 4 16)")
+    p.add_argument("--cold", action=argparse.BooleanOptionalAction, default=None,
+                   help="time the first step with an empty Numba cache (default on, off with --quick)")
+    a = p.parse_args(argv)
+    repeats = a.repeats or (3 if a.quick else 5)
+    env_steps = a.env_steps or (64 if a.quick else 128)
+    nums = tuple(a.num_envs or (NUM_ENVS[:3] if a.quick else NUM_ENVS))
+    cold = (not a.quick) if a.cold is None else a.cold
+    if repeats < 1 or env_steps < 1 or a.max_procs < 0 or min(nums) < 1:
+        p.error("--repeats, --env-steps, --num-envs must be >= 1 and --max-procs >= 0")
+
+    from cloth_env.envs import task
+    substeps = task.make_solver(task.TaskConfig()).substeps
+    cmd = "python -m cloth_env.bench.throughput" + (" --quick" if a.quick else "")
+    print(f"`{cmd}` — default ClothDrag-v0 scene (16×16 cloth, {substeps} substeps per 0.05 s control step), "
+          f"uniform random actions, {repeats} repeats, medians; machine: {os.cpu_count()} cores.\n")
+
+    rows = bench_backends(nums, repeats, env_steps, a.max_procs)
+    by = {(r["n"], r["backend"]): r["steps_per_s"] for r in rows}
+    names = list(dict.fromkeys(r["backend"] for r in rows))
+    print("| backend | " + " | ".join(f"{n} env{'s' if n > 1 else ''}" for n in nums) + " |")
+    print("|---|" + "---|" * len(nums))
+    for name in names:
+        cells = []
+        for n in nums:
+            v = by[n, name]
+            cells.append("not run (> --max-procs workers)" if v is None else
+                         f"{v:,.0f} env-steps/s · {v * substeps / 1e3:,.1f} k substeps/s")
+        print(f"| {name} | " + " | ".join(cells) + " |")
+    print("\n| ratio | " + " | ".join(str(n) for n in nums) + " |")
+    print("|---|" + "---|" * len(nums))
+    for other in ("SB3 SubprocVecEnv", "Gymnasium SyncVectorEnv", "single env, Python loop"):
+        cells = []
+        for n in nums:
+            nat, ref = by[n, "native ClothDragVectorEnv"], by[n, other]
+            cells.append("—" if ref is None else f"{nat / ref:.1f}×")
+        print(f"| native / {other} | " + " | ".join(cells) + " |")
+
+    n_host = 16 if 16 in nums else max(nums)
+    total_ms, solver_ms = host_share(n_host)
+    print(f"\nNative step at {n_host} envs: {total_ms:.1f} ms, of which batched Solver.step {solver_ms:.1f} ms "
+          f"({100 * solver_ms / total_ms:.0f} %); the rest is task evaluation, observations, resets.\n")
+
+    batches = (1, 16, 64)
+    med, springs, sub = bench_kernel(batches, repeats)
+    print(f"Kernel: ns per spring-substep ({springs} springs per cloth, {sub} substeps), Solver.step on a "
+          "batch vs the plain NumPy step (one cloth; scene without colliders and tearing, which it cannot do).\n")
+    print("| scene | " + " | ".join(f"batch {b}" for b in batches) + " | NumPy | NumPy / batch 64 |")
+    print("|---|" + "---|" * (len(batches) + 2))
+    for label in ("env scene (ground + sphere + tearing)", "no colliders, no tearing"):
+        cells = [f"{med[label, b]:.2f}" for b in batches]
+        same = label.startswith("no colliders")
+        tail = f"{med['NumPy']:.1f} | {med['NumPy'] / med[label, batches[-1]]:.0f}×" if same else "— | —"
+        print(f"| {label} | " + " | ".join(cells) + f" | {tail} |")
+
+    warm, cold_r, profile = bench_first(cold)
+    print("\nFirst `gym.make(\"ClothDrag-v0\")` + `reset` + `step` in a fresh process (seconds).\n")
+    print("| Numba cache | import gymnasium + cloth_env | make | reset | step | make + reset + step |")
+    print("|---|---|---|---|---|---|")
+    for name, r in (("warm", warm), ("cold (empty NUMBA_CACHE_DIR)", cold_r)):
+        if r is None:
+            continue
+        print(f"| {name} | {r['import_s']:.2f} | {r['make_s']:.2f} | {r['reset_s']:.2f} | {r['step_s']:.3f} "
+              f"| {r['make_s'] + r['reset_s'] + r['step_s']:.2f} |")
+    print("\nWarm, where the time goes (cProfile, cumulative s, separate process): "
+          + ", ".join(f"{k} {v:.2f}" for k, v in sorted(profile.items(), key=lambda kv: -kv[1])))
+
+    n_feat = 16
+    feats = bench_features(n_feat, repeats, max(2, env_steps // n_feat))
+    full = feats["full: sphere + tearing + wind gusts"][0]
+    print(f"\nScene features in the native vector env ({n_feat} envs, actions |v| ≤ 0.2 m/s), ms per vector step.\n")
+    print("| scene (env kwargs) | substeps | ms per step | vs full | springs torn |")
+    print("|---|---|---|---|---|")
+    for name, (ms, torn, sub) in feats.items():
+        print(f"| {name} | {sub} | {ms:.1f} | {100 * (ms / full - 1):+.0f} % | {torn} |")
+
+
+if __name__ == "__main__":
+    main()

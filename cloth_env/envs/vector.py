@@ -1,0 +1,296 @@
+"""``ClothDragVectorEnv``: ``num_envs`` ClothDrag cloths stepped together in one compiled call.
+
+The batch is one batched :class:`~cloth_env.sim.Solver` (``batch=num_envs``): per control step one
+call runs every substep of every cloth (the kernels' ``prange`` loops run over all cloths' springs
+and particles at once), and the task (reward, termination, info) is evaluated on the whole batch
+by the same array functions of :mod:`cloth_env.envs.task` that the single env uses. Each sub-env
+has its own ``np.random.Generator`` (seed ``s + i``), so for the same seeds and actions a batch
+reproduces ``gymnasium.vector.SyncVectorEnv`` over :class:`ClothDragEnv` (tests/test_vector.py).
+
+    envs = gym.make_vec("ClothDrag-v0", num_envs=16, vectorization_mode="vector_entry_point")
+
+Gymnasium semantics: next-step autoreset (``metadata["autoreset_mode"] = NEXT_STEP``, as
+``SyncVectorEnv``), truncation at ``max_episode_steps`` (the registration's 150 by default), info
+as a dict of arrays with ``_key`` masks, ``reset(options={"reset_mask": mask})`` resets a subset,
+``render()`` draws sub-env 0.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.envs.registration import registry
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..sim import Control
+from ..sim import _validate as check
+from ..sim.state import ClothState
+from . import task
+from .cloth_drag import ClothDragEnv
+
+ENV_ID = "ClothDrag-v0"
+# Info keys the env adds to the task metrics, with their dtypes (Python int/bool in the single env).
+_EXTRA_INFO = {"torn": np.int64, "torn_total": np.int64, "instability": np.bool_, "substeps": np.int64,
+               "step": np.int64}
+
+
+class ClothDragVectorEnv(VectorEnv):
+    """``num_envs`` independent ClothDrag-v0 sub-envs, simulated as one batch.
+
+    Args:
+        num_envs: number of sub-envs (cloths), >= 1.
+        render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (of sub-env 0).
+        max_episode_steps: truncation length; ``None`` takes the registration's (150).
+        observe_velocities, observe_sphere, terminate_on_success, render_size, target, **kwargs:
+            as :class:`~cloth_env.envs.cloth_drag.ClothDragEnv` (every field of
+            :class:`~cloth_env.envs.task.TaskConfig`), the same for every sub-env.
+    """
+
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, *,
+                 max_episode_steps: int | None = None, observe_velocities: bool = False,
+                 observe_sphere: bool = False, terminate_on_success: bool = False,
+                 render_size: tuple[int, int] = (480, 360), target=None, **kwargs) -> None:
+        self.num_envs = b = check.integer("num_envs", num_envs, 1, 65_536)
+        if max_episode_steps is None:
+            spec = registry.get(ENV_ID)
+            max_episode_steps = None if spec is None else spec.max_episode_steps
+        self.max_episode_steps = (None if max_episode_steps is None
+                                  else check.integer("max_episode_steps", max_episode_steps, 1))
+        # A single env of the same configuration validates the arguments and supplies the spaces,
+        # the target drape and the renderer (drawing sub-env 0), so both envs share one definition.
+        self._twin = twin = ClothDragEnv(render_mode, observe_velocities=observe_velocities,
+                                         observe_sphere=observe_sphere,
+                                         terminate_on_success=terminate_on_success,
+                                         render_size=render_size, target=target, **kwargs)
+        self.cfg, self.scene, self.model, self.target = twin.cfg, twin.scene, twin.model, twin.target
+        self.render_mode = render_mode
+        self.metadata = {**twin.metadata, "autoreset_mode": AutoresetMode.NEXT_STEP}
+        self.single_observation_space = twin.observation_space
+        self.single_action_space = twin.action_space
+        self.observation_space = batch_space(self.single_observation_space, b)
+        self.action_space = batch_space(self.single_action_space, b)
+
+        self.solver = task.make_solver(self.cfg, self.scene, batch=b)
+        self._reset_solvers: dict[int, Any] = {}  # batch size → solver of the reset motion
+        self._obs_low, self._obs_high = twin._obs_low, twin._obs_high
+        self._handle_mask, self._directions = twin._handle_mask, twin._directions
+        self._sphere = twin._sphere if twin.observe_sphere else None
+        self._velocities = twin.observe_velocities
+
+        self.state = self.solver.make_state()
+        settled = task.settled_state(self.cfg)
+        for name in ("x", "v", "alive"):  # broadcast the one settled cloth to every sub-env
+            getattr(self.state, name)[...] = getattr(settled, name)
+        self._rngs: list[np.random.Generator | None] = [None] * b
+        self._rng_seeds: list[int | None] = [None] * b
+        self._steps = np.zeros(b, dtype=np.int64)
+        self._torn_total = np.zeros(b, dtype=np.int64)
+        self._gust = np.zeros((b, 3))
+        self._autoreset = np.zeros(b, dtype=bool)
+        self._needs_reset = True
+        self._obs = self._observe()
+        self._metrics = self._evaluate(np.zeros(b, dtype=np.int64))
+
+    # -- Gymnasium vector API -----------------------------------------------------------------
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        """Reset every sub-env, or those of ``options["reset_mask"]`` (bool array (num_envs,)).
+
+        ``seed``: None (keep each sub-env's generator; a fresh random one the first time), an int
+        ``s`` (sub-env ``i`` gets ``s + i``) or a list of ``num_envs`` ints/None. Other options
+        (``handle_offset``, ``velocity_noise``) apply to every reset sub-env."""
+        b = self.num_envs
+        seeds = self._seed_list(seed)
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            rows = np.arange(b)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (b,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({b},) with at least "
+                                 f"one True, got {mask!r}")
+            rows = np.flatnonzero(mask)
+        for i in rows:
+            if seeds[i] is not None:
+                self._rngs[i], self._rng_seeds[i] = seeding.np_random(seeds[i])
+        self._restart(rows, self._start(rows, options))
+        metrics, obs = self._evaluate(np.zeros(b, dtype=np.int64)), self._observe()
+        for k, v in metrics.items():
+            self._metrics[k][rows] = v[rows]
+        self._obs[rows] = obs[rows]
+        self._needs_reset = False
+        if mask is None:
+            self._autoreset[:] = False
+        else:
+            self._autoreset[rows] = False
+        info = self._info(self._metrics, np.zeros(b, dtype=np.int64), np.zeros(b, dtype=bool), rows)
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), info
+
+    def step(self, actions):
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        b, cfg = self.num_envs, self.cfg
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (b, 3):
+            raise ValueError(f"actions must have shape ({b}, 3), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("actions must be finite (no NaN/inf)")
+        resetting = self._autoreset.copy()
+        stepping = ~resetting
+        rows = np.flatnonzero(resetting)
+        start = self._start(rows, {}) if rows.size else None
+        if start is not None:  # finite start states in those rows before the batch step
+            self._write(rows, start)
+
+        torn = np.zeros(b, dtype=np.int64)
+        finite = np.ones(b, dtype=bool)
+        if stepping.any():
+            x = self.state.x
+            velocity = task.action_to_velocity(a, x[:, self.model.handle], cfg)
+            velocity[resetting] = 0.0
+            wind = None
+            if cfg.wind is not None:
+                if cfg.gust_std > 0:
+                    for i in np.flatnonzero(stepping):  # each sub-env draws from its own generator
+                        self._gust[i] = task.gust_step(self._gust[i], self._rngs[i].standard_normal(3), cfg)
+                wind = np.asarray(cfg.wind) + self._gust
+            info = self.solver.step(self.state, control=Control(handle_velocity=velocity, wind=wind))
+            finite = info.finite | resetting
+            torn = np.where(stepping & finite, info.torn, 0)
+            self._steps[stepping] += 1
+            self._torn_total += torn
+        if start is not None:
+            self._restart(rows, start)  # the reset rows were stepped along: put their start back
+
+        unstable = ~finite
+        live = stepping & finite
+        metrics = self._evaluate(torn)
+        obs = self._observe()
+        for k, v in metrics.items():  # unstable rows keep their last finite metrics and obs
+            v[unstable] = self._metrics[k][unstable]
+        metrics["reward_drape"][unstable] = 0.0
+        metrics["reward_tear"][unstable] = 0.0
+        metrics["is_success"][unstable] = False
+        metrics["reward"][unstable] = 0.0
+        obs[unstable] = self._obs[unstable]
+        self._metrics, self._obs = metrics, obs
+
+        terminated = live & metrics["destroyed"]
+        if self._twin.terminate_on_success:
+            terminated |= live & metrics["is_success"]
+        terminated |= unstable
+        truncated = np.zeros(b, dtype=bool)
+        if self.max_episode_steps is not None:
+            truncated = stepping & (self._steps >= self.max_episode_steps)
+        rewards = np.where(resetting, 0.0, metrics["reward"])
+        self._autoreset = terminated | truncated
+        info = self._info(metrics, torn, unstable, np.arange(b))
+        if self.render_mode == "human":
+            self.render()
+        return obs.copy(), rewards, terminated, truncated, info
+
+    def render(self):
+        """The frame of sub-env 0 (``rgb_array``: an (H, W, 3) uint8 array)."""
+        return self.render_env(0)
+
+    def render_env(self, index: int):
+        """The frame of sub-env ``index`` (drawn by the single env's renderer)."""
+        i = check.integer("index", index, 0, self.num_envs - 1)
+        self._twin.state = self.state[i]
+        return self._twin.render()
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if hasattr(self, "_twin"):  # absent when __init__ rejected its arguments
+            self._twin.close()
+
+    @property
+    def np_random(self) -> tuple[np.random.Generator, ...]:
+        """The sub-envs' generators (created with a random seed where none was given yet)."""
+        for i, rng in enumerate(self._rngs):
+            if rng is None:
+                self._rngs[i], self._rng_seeds[i] = seeding.np_random()
+        return tuple(self._rngs)
+
+    @property
+    def np_random_seed(self) -> tuple[int | None, ...]:
+        self.np_random  # noqa: B018 (creates missing generators)
+        return tuple(self._rng_seeds)
+
+    # -- helpers ----------------------------------------------------------------------------------
+    def _seed_list(self, seed) -> list[int | None]:
+        b = self.num_envs
+        if seed is None:
+            return [None] * b
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            return [int(seed) + i for i in range(b)]
+        seeds = list(seed) if isinstance(seed, (list, tuple)) else None
+        if seeds is None or len(seeds) != b:
+            raise ValueError(f"seed must be None, an int or a list of {b} ints/None, got {seed!r}")
+        return seeds
+
+    def _rng(self, i: int) -> np.random.Generator:
+        if self._rngs[i] is None:
+            self._rngs[i], self._rng_seeds[i] = seeding.np_random()
+        return self._rngs[i]
+
+    def _start(self, rows: np.ndarray, options: dict) -> ClothState:
+        """Start states of sub-envs ``rows``: each draws its noise like the single env, then all
+        run the reset motion together on a batch solver (sizes rounded up to a power of two, so
+        at most ~log2(num_envs) solvers exist; the padding rows are discarded)."""
+        k = rows.size
+        n = self.model.n_particles
+        draws = [task.start_noise(self._rng(i), self.cfg, options) for i in rows]
+        size = min(1 << (k - 1).bit_length(), self.num_envs)
+        solver = self._reset_solvers.get(size)
+        if solver is None:
+            solver = self._reset_solvers[size] = task.make_solver(self.cfg, self.scene, batch=size)
+        offset = np.zeros((size, 3))
+        noise = np.zeros((size, n, 3))
+        offset[:k] = [d[0] for d in draws]
+        noise[:k] = [d[1] for d in draws]
+        st = task.start_state(self.cfg, solver, offset, noise)
+        return ClothState(x=st.x[:k], v=st.v[:k], alive=st.alive[:k], t=st.t[:k])
+
+    def _write(self, rows: np.ndarray, start: ClothState) -> None:
+        for name in ("x", "v", "alive", "t"):
+            getattr(self.state, name)[rows] = getattr(start, name)
+
+    def _restart(self, rows: np.ndarray, start: ClothState) -> None:
+        """Sub-envs ``rows`` begin a new episode from ``start``."""
+        self._write(rows, start)
+        self._steps[rows] = 0
+        self._torn_total[rows] = 0
+        self._gust[rows] = 0.0
+
+    def _observe(self) -> np.ndarray:
+        st = self.state
+        return task.observation(st.x, st.v if self._velocities else None, self._sphere,
+                                self._obs_low, self._obs_high)
+
+    def _evaluate(self, torn: np.ndarray) -> dict[str, np.ndarray]:
+        m = self.model
+        out = task.evaluate(self.state.x, self.state.alive, torn, self._torn_total, self.cfg, self.target,
+                            m.springs, m.rest_length, self._handle_mask, self._directions)
+        return {k: np.array(v) for k, v in out.items()}
+
+    def _info(self, metrics: dict, torn: np.ndarray, instability: np.ndarray, rows: np.ndarray) -> dict:
+        """SyncVectorEnv's layout: one array per key (zeros outside ``rows``) and a ``_key`` mask."""
+        b = self.num_envs
+        values = {k: v for k, v in metrics.items() if k != "reward"}
+        values.update(torn=torn, torn_total=self._torn_total, instability=instability,
+                      substeps=np.full(b, self.solver.substeps), step=self._steps)
+        mask = np.zeros(b, dtype=bool)
+        mask[rows] = True
+        info = {}
+        for k, v in values.items():
+            arr = np.zeros(b, dtype=_EXTRA_INFO.get(k, np.asarray(v).dtype))
+            arr[rows] = np.asarray(v)[rows]
+            info[k], info[f"_{k}"] = arr, mask.copy()
+        return info
+

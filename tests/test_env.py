@@ -1,0 +1,281 @@
+"""ClothDrag-v0: Gymnasium/SB3 conformance, determinism, state restore, safety of obs and reward.
+
+Most tests use a 6 × 6 cloth (same task, ~30× cheaper per step); the default 16 × 16 scene is
+exercised by the checkers and the baseline comparison.
+"""
+
+from __future__ import annotations
+
+import pickle
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import cloth_env  # noqa: F401
+from cloth_env.envs import ClothDragEnv, task
+from cloth_env.sim import StepInfo
+
+SMALL = dict(rows=6, cols=6)
+
+
+def small(**kw):
+    return gym.make("ClothDrag-v0", **SMALL, **kw)
+
+
+def rollout(env, actions, seed):
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    rewards = []
+    for a in actions:
+        obs, r, term, trunc, _ = env.step(a)
+        out.append(obs)
+        rewards.append(r)
+        if term or trunc:
+            break
+    return np.array(out), np.array(rewards)
+
+
+def test_registration_and_spec():
+    spec = gym.spec("ClothDrag-v0")
+    assert spec.max_episode_steps == 150
+    assert spec.vector_entry_point == "cloth_env.envs.vector:ClothDragVectorEnv"
+    env = small()
+    assert env.unwrapped.metadata["render_fps"] == 20
+    assert env.observation_space.shape == (6 * 6 * 3,)
+    assert env.action_space == gym.spaces.Box(-1, 1, (3,), np.float32)
+    env.close()
+
+
+@pytest.mark.parametrize("kw", [{}, {"observe_velocities": True, "observe_sphere": True, "render_mode": "rgb_array"}])
+def test_gymnasium_and_sb3_checkers_no_warnings(kw):
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym_check(gym.make("ClothDrag-v0", **(SMALL if kw else {}), **kw).unwrapped)
+        sb3_check(gym.make("ClothDrag-v0", **SMALL, **kw), warn=True)
+
+
+def test_same_seed_same_trajectory_and_in_fresh_process():
+    actions = np.random.default_rng(0).uniform(-1, 1, (15, 3)).astype(np.float32)
+    a, ra = rollout(small(), actions, seed=3)
+    b, rb = rollout(small(), actions, seed=3)
+    c, _ = rollout(small(), actions, seed=4)
+    assert np.array_equal(a, b) and np.array_equal(ra, rb)
+    assert not np.array_equal(a[0], c[0])  # the seed changes the start state
+    code = ("import numpy as np, gymnasium as gym, sys\n"
+            "env = gym.make('cloth_env:ClothDrag-v0', rows=6, cols=6)\n"  # no prior import
+            "acts = np.random.default_rng(0).uniform(-1, 1, (15, 3)).astype(np.float32)\n"
+            "obs, _ = env.reset(seed=3); out = [obs]\n"
+            "for x in acts: out.append(env.step(x)[0])\n"
+            "sys.stdout.write(np.array(out).tobytes().hex())\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert bytes.fromhex(res.stdout) == a.tobytes()
+
+
+def test_reset_options_set_the_start_exactly():
+    env = small()
+    n = 36
+    opts = {"handle_offset": (0.01, -0.01, 0.0), "velocity_noise": np.zeros((n, 3))}
+    o1, _ = env.reset(seed=1, options=opts)
+    o2, _ = env.reset(seed=2, options=opts)
+    assert np.array_equal(o1, o2)
+    h = env.unwrapped.model.handle
+    start = env.unwrapped.cfg.handle_start + (0.01, -0.01, 0.0)
+    np.testing.assert_allclose(o1[3 * h:3 * h + 3], start, atol=1e-6)
+    with pytest.raises(ValueError, match="handle_offset"):
+        env.reset(options={"handle_offset": (1.0, 0, 0)})
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(options={"offset": 0})
+
+
+def test_pickle_round_trip_continues_identically():
+    env = small()
+    env.reset(seed=5)
+    for _ in range(3):
+        env.step(np.array([0.1, 0.2, 0.0], np.float32))
+    clone = pickle.loads(pickle.dumps(env))
+    for _ in range(5):
+        a = np.array([0.0, 0.3, -0.2], np.float32)
+        o1, r1, *_ = env.step(a)
+        o2, r2, *_ = clone.step(a)
+        assert np.array_equal(o1, o2) and r1 == r2
+
+
+def test_get_state_set_state_replay_is_bit_for_bit_with_gusts():
+    env = ClothDragEnv(**SMALL, wind=(0.0, 0.3, 0.0), gust_std=0.2)
+    env.reset(seed=7)
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        env.step(rng.uniform(-0.3, 0.3, 3).astype(np.float32))
+    saved = env.get_state()
+    actions = rng.uniform(-1, 1, (10, 3)).astype(np.float32)
+    first = [env.step(a) for a in actions]
+    env.reset(seed=99)  # scramble everything, then restore
+    env.set_state(saved)
+    second = [env.step(a) for a in actions]
+    for (o1, r1, t1, u1, i1), (o2, r2, t2, u2, i2) in zip(first, second):
+        assert np.array_equal(o1, o2) and r1 == r2 and t1 == t2 and i1 == i2
+    with pytest.raises(ValueError, match="get_state"):
+        env.set_state({"cloth": saved["cloth"]})
+
+
+def test_make_vec_sync_equals_async():
+    actions = np.random.default_rng(2).uniform(-1, 1, (12, 2, 3)).astype(np.float32)
+    results = []
+    for mode in ("sync", "async"):
+        venv = gym.make_vec("ClothDrag-v0", num_envs=2, vectorization_mode=mode, **SMALL)
+        obs, _ = venv.reset(seed=11)
+        traj = [obs]
+        for a in actions:
+            obs, r, term, trunc, _ = venv.step(a)
+            traj += [obs, r, term, trunc]
+        venv.close()
+        results.append(traj)
+    for x, y in zip(*results):
+        assert np.array_equal(x, y)
+
+
+def test_sb3_subproc_vec_env_spawn():
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    # Spawned workers start from scratch: the "module:" prefix makes gym.make import cloth_env there.
+    venv = make_vec_env("cloth_env:ClothDrag-v0", n_envs=2, seed=0, env_kwargs=SMALL, vec_env_cls=SubprocVecEnv,
+                        vec_env_kwargs={"start_method": "spawn"})
+    try:
+        obs = venv.reset()
+        assert obs.shape == (2, 108)
+        for _ in range(3):
+            obs, rew, done, infos = venv.step(np.zeros((2, 3), np.float32))
+        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
+        assert "drape_score" in infos[0]
+    finally:
+        venv.close()
+
+
+def _policies(rng):
+    yield "random", lambda t: rng.uniform(-1, 1, 3)
+    for s in (-1.0, 1.0):
+        yield f"const{s}", lambda t, s=s: np.full(3, s)
+    yield "alternating", lambda t: np.full(3, 1.0 if t % 2 else -1.0)
+    yield "yank-x", lambda t: np.array([1.0, 0.0, 0.0])
+
+
+def test_obs_finite_in_space_and_reward_is_sum_of_terms_under_extreme_actions():
+    env = small(max_episode_steps=40)
+    rng = np.random.default_rng(3)
+    ended_destroyed = 0
+    for ep, (name, pol) in enumerate([*_policies(rng), *_policies(rng)]):  # two episodes each
+        obs, info = env.reset(seed=ep)
+        assert env.observation_space.contains(obs)
+        for t in range(40):
+            obs, r, term, trunc, info = env.step(pol(t).astype(np.float32))
+            assert np.all(np.isfinite(obs)) and np.isfinite(r), name
+            assert env.observation_space.contains(obs), name
+            assert r == info["reward_drape"] + info["reward_tear"], name
+            assert info["reward_tear"] == -env.unwrapped.cfg.tear_penalty * info["torn"]
+            h = env.unwrapped.state.x[env.unwrapped.model.handle]
+            cfg = env.unwrapped.cfg
+            assert np.all(h >= np.array(cfg.workspace_low) - 1e-9) and np.all(h <= np.array(cfg.workspace_high) + 1e-9)
+            if term or trunc:
+                ended_destroyed += bool(info["destroyed"])
+                break
+    assert ended_destroyed >= 1  # yanking tears the cloth apart
+
+
+def test_bad_actions_and_arguments_raise():
+    env = small()
+    env.reset(seed=0)
+    for bad in ([np.nan, 0, 0], [0, np.inf, 0]):
+        with pytest.raises(ValueError, match="finite"):
+            env.step(np.array(bad, np.float32))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(2, np.float32))
+    # Out-of-range actions are clipped, not rejected: 5 behaves like 1.
+    env.reset(seed=0)
+    o5 = env.step(np.full(3, 5.0, np.float32))[0]
+    env.reset(seed=0)
+    o1 = env.step(np.ones(3, np.float32))[0]
+    assert np.array_equal(o5, o1)
+    with pytest.raises(ValueError, match="unknown ClothDrag argument"):
+        ClothDragEnv(bogus=1)
+    with pytest.raises(ValueError, match="max_handle_speed"):
+        ClothDragEnv(max_handle_speed=-1.0)
+    with pytest.raises(ValueError, match="render_mode"):
+        ClothDragEnv(render_mode="ascii")
+    with pytest.raises(ValueError, match="workspace"):
+        ClothDragEnv(workspace_low=(0, 0, -1.0))
+
+
+def test_instability_terminates_with_finite_obs_and_reward():
+    env = ClothDragEnv(**SMALL)
+    env.reset(seed=0)
+    good, *_ = env.step(np.zeros(3, np.float32))
+    real_step = env.solver.step
+
+    def exploding(state, state_out=None, control=None):
+        real_step(state, state_out, control)
+        state.x[3] = np.nan
+        return StepInfo(torn=np.zeros(1, np.int64), finite=np.array([False]), substeps=1)
+
+    env.solver.step = exploding
+    obs, r, term, trunc, info = env.step(np.zeros(3, np.float32))
+    assert term and info["instability"] and r == 0.0
+    assert np.array_equal(obs, good) and all(np.isfinite(v) for v in info.values() if isinstance(v, float))
+    obs, r, term, *_ = env.step(np.zeros(3, np.float32))  # stepping on stays safe
+    assert term and np.array_equal(obs, good) and r == 0.0
+
+
+def test_scripted_beats_random_zero_and_too_fast_on_the_default_task():
+    from agents.baselines import ConstantPolicy, RandomPolicy, ScriptedPolicy, run_episode
+
+    env = gym.make("ClothDrag-v0")
+    scripted = run_episode(env, ScriptedPolicy(env), seed=0)
+    rand = run_episode(env, RandomPolicy(env, seed=0), seed=0)
+    zero = run_episode(env, ConstantPolicy(np.zeros(3)), seed=0)
+    fast = run_episode(env, ScriptedPolicy(env, speed=env.unwrapped.cfg.max_handle_speed), seed=0)
+    assert scripted["torn"] == 0 and scripted["success"] == 1.0 and scripted["coverage"] > 0.6
+    assert scripted["return"] > 5 * max(rand["return"], zero["return"], fast["return"], 1.0)
+    assert rand["success"] == zero["success"] == fast["success"] == 0.0
+    assert fast["torn"] > scripted["torn"]  # yanking the drape tears the stretched pin edge
+
+
+def test_batched_task_functions_match_single():
+    cfg = task.TaskConfig(**SMALL)
+    env = ClothDragEnv(**SMALL)
+    m = env.model
+    xs = np.stack([env.reset(seed=s)[0].reshape(-1, 3).astype(np.float64) for s in range(3)])
+    alive = np.ones((3, m.n_springs))
+    alive[1, task.handle_springs(m.springs, m.handle)] = 0.0
+    batch = task.evaluate(xs, alive, np.array([0, 2, 0]), np.array([0, 5, 0]), cfg, env.target,
+                          m.springs, m.rest_length, env._handle_mask, env._directions)
+    for i in range(3):
+        one = task.evaluate(xs[i], alive[i], [0, 2, 0][i], [0, 5, 0][i], cfg, env.target, m.springs,
+                            m.rest_length, env._handle_mask, env._directions)
+        for k in one:
+            np.testing.assert_allclose(batch[k][i], one[k], rtol=0, atol=0, err_msg=k)
+    assert batch["destroyed"].tolist() == [False, True, False]  # handle torn off in cloth 1
+    h = np.array([cfg.handle_start, cfg.handle_start])
+    h[0, 0] = cfg.workspace_high[0] - 0.03
+    v = task.action_to_velocity(np.array([[1.0, 0, 0], [0, 0, -1.0]]), h, cfg)
+    assert v[0, 0] == pytest.approx(0.03 / cfg.dt)  # stops at the wall
+    assert v[1, 2] == -cfg.max_handle_speed
+
+
+def test_rgb_array_render_and_keyboard_play_headless(monkeypatch):
+    env = gym.make("ClothDrag-v0", **SMALL, render_mode="rgb_array", render_size=(160, 120))
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8 and frame.std() > 0
+    env.close()
+    from cloth_env import play
+
+    monkeypatch.setattr(sys, "argv", ["play"])
+    assert play.main(["--max-frames", "3"]) == 0
