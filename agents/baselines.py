@@ -65,7 +65,7 @@ class ConstantPolicy:
 
     def __init__(self, action, name: str | None = None) -> None:
         self.action = np.asarray(action, dtype=np.float32)
-        self.name = name or f"constant {np.round(self.action, 3).tolist()}"
+        self.name = name or f"constant {np.round(self.action.astype(np.float64), 3).tolist()}"
 
     def reset(self) -> None:
         pass

@@ -19,7 +19,9 @@ import cloth_env  # noqa: F401
 from cloth_env.envs import ClothDragEnv, task
 from cloth_env.sim import StepInfo
 
-SMALL = dict(rows=6, cols=6)
+# max_force is per spring: 6 × 6 springs are 3× longer than 16 × 16 ones, so the same tension
+# loads each with more force; 4.5 N keeps the small task's reference drape tear-free.
+SMALL = dict(rows=6, cols=6, max_force=4.5)
 
 
 def small(**kw):
@@ -69,7 +71,7 @@ def test_same_seed_same_trajectory_and_in_fresh_process():
     assert np.array_equal(a, b) and np.array_equal(ra, rb)
     assert not np.array_equal(a[0], c[0])  # the seed changes the start state
     code = ("import numpy as np, gymnasium as gym, sys\n"
-            "env = gym.make('cloth_env:ClothDrag-v0', rows=6, cols=6)\n"  # no prior import
+            "env = gym.make('cloth_env:ClothDrag-v0', rows=6, cols=6, max_force=4.5)\n"  # no prior import
             "acts = np.random.default_rng(0).uniform(-1, 1, (15, 3)).astype(np.float32)\n"
             "obs, _ = env.reset(seed=3); out = [obs]\n"
             "for x in acts: out.append(env.step(x)[0])\n"
@@ -165,7 +167,7 @@ def _policies(rng):
     for s in (-1.0, 1.0):
         yield f"const{s}", lambda t, s=s: np.full(3, s)
     yield "alternating", lambda t: np.full(3, 1.0 if t % 2 else -1.0)
-    yield "yank-x", lambda t: np.array([1.0, 0.0, 0.0])
+    yield "yank", lambda t: np.array([-1.0, 1.0, -1.0])  # full speed away from the pin
 
 
 def test_obs_finite_in_space_and_reward_is_sum_of_terms_under_extreme_actions():

@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 import naive
-from cloth_env.sim import (Box, Capsule, Control, Plane, Scene, Solver, Sphere, SpringFamily, Tearing,
-                           Wind, build_grid_cloth)
+from cloth_env.sim import (Box, Capsule, ClothModel, Control, Plane, Scene, Solver, Sphere, SpringFamily,
+                           Tearing, Wind, build_grid_cloth)
 from cloth_env.sim._kernels.collide import collide
 from cloth_env.sim._kernels.integrate import accelerations, semi_implicit_update
 from cloth_env.sim._kernels.springs import spring_forces
+from cloth_env.sim.model import _ell
 
 TOL = dict(rtol=1e-12, atol=1e-12)
 BATCHES = [None, 3]
@@ -202,3 +203,30 @@ def test_solver_step_matches_reference(name, batch):
     assert np.allclose(st.t, 3 * sol.dt, rtol=0, atol=1e-15)
     if sc.tearing is not None:
         assert torn_total > 0, "the tearing scenes must actually tear"
+
+
+def test_solver_step_matches_reference_general_model():
+    """A model the grid stencil cannot express (an extra spring across three columns) takes the
+    general kernels; same reference, all features on."""
+    g = model()
+    springs = np.concatenate([g.springs, [[0, 3], [8, 20]]])
+    x0 = g.x0
+    rest = np.linalg.norm(x0[springs[:, 1]] - x0[springs[:, 0]], axis=1)
+    inc, sign = _ell(g.n_particles, springs)
+    m = ClothModel(rows=g.rows, cols=g.cols, width=g.width, height=g.height, x0=x0, mass=g.mass.copy(),
+                   inv_mass=g.inv_mass.copy(), springs=springs, rest_length=rest,
+                   stiffness=np.append(g.stiffness, [20.0, 20.0]), damping=np.append(g.damping, [0.01, 0.01]),
+                   family=np.append(g.family, [0, 0]).astype(np.int8), pinned=g.pinned.copy(), handle=g.handle,
+                   incidence=inc, incidence_sign=sign)
+    sc = Scene(m, **SCENES["everything"])
+    sol = Solver(sc, dt=0.01, substeps=10)
+    st = random_state(sol, seed=8)
+    x, v, alive = st.x.copy(), st.v.copy(), st.alive.copy()
+    hv = np.array([0.2, 0.1, -0.3])
+    for _ in range(3):
+        info = sol.step(st, control=Control(handle_velocity=hv))
+        x, v, alive, torn = naive.control_step(sc, x, v, alive, sol.dt, sol.substeps, hv)
+        assert info.torn[0] == torn
+    np.testing.assert_allclose(st.x, x, **TOL)
+    np.testing.assert_allclose(st.v, v, **TOL)
+    np.testing.assert_array_equal(st.alive, alive)

@@ -27,11 +27,13 @@ import numpy as np
 ENV_ID = "cloth_env:ClothDrag-v0"
 
 # Env constructor arguments per scene (the env's own names; see cloth_env/envs).
-# The stiff scene (100× the default springs) uses implicit Euler: one solve per control step
-# instead of 10× the semi-implicit substeps; it also observes velocities.
+# Stiff: 100× the default springs with the tearing force scaled alike (same tearing strain),
+# semi-implicit Euler with its automatic substeps (≈1250 per control step), velocities observed.
+# (Implicit Euler at one step per control step tears such a cloth at once: one linearised step
+# cannot follow a handle that moves 3× a spring length per step.)
 SCENES = {
     "default": {},
-    "stiff": {"stiffness": (1e4, 5e3, 1e3), "integrator": "implicit_euler", "observe_velocities": True},
+    "stiff": {"stiffness": (1e4, 5e3, 1e3), "max_force": 220.0, "observe_velocities": True},
     "heavy tearing": {"max_force": 1.2},
 }
 

@@ -205,13 +205,17 @@ import gymnasium as gym, cloth_env
 env = gym.make("ClothDrag-v0"); env.reset(seed=0); env.step(env.action_space.sample())
 pr.disable()
 st = pstats.Stats(pr)
-want = {"_settled": "settle the cloth (20 steps)", "_reference": "target drape (150 scripted steps)",
-        "_compile_for_args": "Numba: compile", "_load_overload": "Numba: load from cache",
-        "start_state": "reset motion (5 steps)", "__init__": "Solver.__init__ (pack + grid layout)"}
+# Nested: gym.make → target drape (150 steps) → settled start (20 steps) → first Numba dispatch.
+want = {"_reference": "target", "_settled": "settle", "_compile_for_args": "dispatch",
+        "start_state": "reset motion (5 steps)"}
 out = {}
 for (file, line, fn), (cc, nc, tt, ct, callers) in st.stats.items():
-    if fn in want and (fn != "__init__" or file.endswith("solver.py")):
+    if fn in want:
         out[want[fn]] = out.get(want[fn], 0.0) + ct
+out = {"first Numba dispatch (cache load + Numba's one-time target init)": out.get("dispatch", 0.0),
+       "settle physics (20 steps)": out.get("settle", 0.0) - out.get("dispatch", 0.0),
+       "target-drape physics (150 scripted steps)": out.get("target", 0.0) - out.get("settle", 0.0),
+       "reset motion (5 steps)": out.get("reset motion (5 steps)", 0.0)}
 print(json.dumps(out))
 """
 
@@ -265,29 +269,32 @@ def bench_features(n, repeats, steps):
 
 
 def host_share(n, steps=10):
-    """Where a native step's time goes: the batched Solver.step vs everything else (task, resets)."""
+    """Where a native step's time goes: the batched Solver.step, the reset motion of the sub-envs
+    that autoreset (physics too), and the rest (task evaluation, observations, infos)."""
     from cloth_env.envs.vector import ClothDragVectorEnv
 
     env = ClothDragVectorEnv(n)
     env.reset(seed=0)
-    solver_t = [0.0]
-    inner = env.solver.step
+    spent = {"solver": 0.0, "resets": 0.0}
 
-    def timed(*a, **k):
-        t0 = time.perf_counter()
-        out = inner(*a, **k)
-        solver_t[0] += time.perf_counter() - t0
-        return out
+    def timed(fn, key):
+        def wrapper(*a, **k):
+            t0 = time.perf_counter()
+            out = fn(*a, **k)
+            spent[key] += time.perf_counter() - t0
+            return out
+        return wrapper
 
-    env.solver.step = timed
-    acts = np.random.default_rng(2).uniform(-1, 1, (steps, n, 3))
+    env.solver.step = timed(env.solver.step, "solver")
+    env._start = timed(env._start, "resets")
+    acts = np.random.default_rng(2).uniform(-1, 1, (steps + 1, n, 3))
     env.step(acts[0])
-    solver_t[0] = 0.0
+    spent.update(solver=0.0, resets=0.0)
     t0 = time.perf_counter()
-    for a in acts:
+    for a in acts[1:]:
         env.step(a)
     total = time.perf_counter() - t0
-    return 1e3 * total / steps, 1e3 * solver_t[0] / steps
+    return {k: 1e3 * v / steps for k, v in (("total", total), *spent.items())}
 
 
 # -- main -------------------------------------------------------------------------------------------
@@ -336,9 +343,12 @@ def main(argv=None) -> None:
         print(f"| native / {other} | " + " | ".join(cells) + " |")
 
     n_host = 16 if 16 in nums else max(nums)
-    total_ms, solver_ms = host_share(n_host)
-    print(f"\nNative step at {n_host} envs: {total_ms:.1f} ms, of which batched Solver.step {solver_ms:.1f} ms "
-          f"({100 * solver_ms / total_ms:.0f} %); the rest is task evaluation, observations, resets.\n")
+    hs = host_share(n_host)
+    rest = hs["total"] - hs["solver"] - hs["resets"]
+    print(f"\nWhere a native step goes at {n_host} envs (random actions, 10 steps): {hs['total']:.1f} ms = batched "
+          f"Solver.step {hs['solver']:.1f} ms ({100 * hs['solver'] / hs['total']:.0f} %) + reset motion of "
+          f"autoresetting sub-envs {hs['resets']:.1f} ms ({100 * hs['resets'] / hs['total']:.0f} %) + task "
+          f"evaluation, observations, infos {rest:.1f} ms ({100 * rest / hs['total']:.0f} %).\n")
 
     batches = (1, 16, 64)
     med, springs, sub = bench_kernel(batches, repeats)
@@ -361,8 +371,8 @@ def main(argv=None) -> None:
             continue
         print(f"| {name} | {r['import_s']:.2f} | {r['make_s']:.2f} | {r['reset_s']:.2f} | {r['step_s']:.3f} "
               f"| {r['make_s'] + r['reset_s'] + r['step_s']:.2f} |")
-    print("\nWarm, where the time goes (cProfile, cumulative s, separate process): "
-          + ", ".join(f"{k} {v:.2f}" for k, v in sorted(profile.items(), key=lambda kv: -kv[1])))
+    print("\nWarm make + reset + step, where the time goes (cProfile, s, separate process): "
+          + ", ".join(f"{k} {v:.2f}" for k, v in profile.items()))
 
     n_feat = 16
     feats = bench_features(n_feat, repeats, max(2, env_steps // n_feat))

@@ -22,6 +22,7 @@ slow drape respects and a fast one (dynamic overshoot when the cloth lands) exce
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import asdict, dataclass, fields
 from functools import lru_cache
 
@@ -54,7 +55,7 @@ class TaskConfig:
     sphere_radius: float = 0.12
     sphere: bool = True  # False: no sphere in the physics (cost benchmarks); metrics keep its place
     friction: float = 0.8  # sphere and ground
-    max_force: float | None = 2.2  # tearing force (N); None disables tearing
+    max_force: float | None = 2.2  # tearing force per spring (N; scale with the spacing); None = no tearing
     drag: float | None = 0.1
     wind: tuple | None = None  # mean force density (N/m²), None = no wind
     gust_std: float = 0.0
@@ -225,7 +226,16 @@ def _settled(cfg: TaskConfig) -> dict:
         solver.step(state)
     if not state.is_finite():
         raise ValueError("the scene diverges while settling: lower dt or stiffness, or set substeps")
+    _warn_torn(state, "while hanging still (settling)", cfg)
     return state.to_dict()
+
+
+def _warn_torn(state: ClothState, when: str, cfg: TaskConfig) -> None:
+    # A start or target that is already torn makes the task meaningless; say so loudly.
+    torn = int(np.rint(state.alive.size - state.alive.sum()))
+    if torn:
+        warnings.warn(f"ClothDrag: {torn} springs tore {when} with integrator={cfg.integrator!r}, "
+                      f"dt={cfg.dt}, substeps={cfg.substeps}; raise substeps or max_force", stacklevel=3)
 
 
 def settled_state(cfg: TaskConfig) -> ClothState:
@@ -290,6 +300,7 @@ def _reference(cfg: TaskConfig) -> np.ndarray:
         solver.step(state, control=Control(handle_velocity=action_to_velocity(a, state.x[h], cfg)))
     if not state.is_finite():
         raise ValueError("the scripted reference run diverged: lower dt or stiffness, or set substeps")
+    _warn_torn(state, "in the scripted reference run (the target drape)", cfg)
     x = state.x.copy()
     x.setflags(write=False)
     return x

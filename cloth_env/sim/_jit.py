@@ -19,6 +19,9 @@ _FLAGS = dict(cache=True, fastmath=False, nogil=True, error_model="numpy", bound
 njit = numba.njit(**_FLAGS)
 """Serial kernel or device helper (inlined into its callers by LLVM)."""
 
+njit_inline = numba.njit(forceinline=True, **_FLAGS)
+"""Device helper that LLVM must inline: a call left inside a loop keeps the loop scalar."""
+
 njit_parallel = numba.njit(parallel=True, **_FLAGS)
 """Kernel whose outer loop is a ``prange``: parallel over threads and marked no-alias."""
 

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import math
 
-from .._jit import njit, njit_parallel, prange
+from .._jit import njit_inline, njit_parallel, prange
 
 
-@njit
+@njit_inline
 def _contact(px, py, pz, vx, vy, vz, nx, ny, nz, phi, mu):
     """Project a particle at signed distance ``phi < 0`` onto the surface with outward normal n,
     remove the inward normal velocity and apply Coulomb friction to the tangential part."""
@@ -40,7 +40,7 @@ def _contact(px, py, pz, vx, vy, vz, nx, ny, nz, phi, mu):
     return px, py, pz, vx, vy, vz
 
 
-@njit
+@njit_inline
 def _round(px, py, pz, vx, vy, vz, cx, cy, cz, r, mu):
     """Sphere of radius r around (cx, cy, cz)."""
     dx = px - cx
@@ -60,7 +60,7 @@ def _round(px, py, pz, vx, vy, vz, cx, cy, cz, r, mu):
     return px, py, pz, vx, vy, vz
 
 
-@njit
+@njit_inline
 def plane_contact(px, py, pz, vx, vy, vz, row):
     """One plane ``[nx ny nz offset mu]``."""
     nx = row[0]
@@ -72,13 +72,13 @@ def plane_contact(px, py, pz, vx, vy, vz, row):
     return px, py, pz, vx, vy, vz
 
 
-@njit
+@njit_inline
 def sphere_contact(px, py, pz, vx, vy, vz, row):
     """One sphere ``[cx cy cz r mu]``."""
     return _round(px, py, pz, vx, vy, vz, row[0], row[1], row[2], row[3], row[4])
 
 
-@njit
+@njit_inline
 def capsule_contact(px, py, pz, vx, vy, vz, row):
     """One capsule ``[ax ay az bx by bz r mu]``: a sphere around the nearest point of the segment."""
     ax = row[0]
@@ -95,7 +95,7 @@ def capsule_contact(px, py, pz, vx, vy, vz, row):
     return _round(px, py, pz, vx, vy, vz, ax + t * abx, ay + t * aby, az + t * abz, row[6], row[7])
 
 
-@njit
+@njit_inline
 def box_contact(px, py, pz, vx, vy, vz, row):
     """One axis-aligned box ``[cx cy cz hx hy hz mu]``."""
     qx = px - row[0]
@@ -122,7 +122,7 @@ def box_contact(px, py, pz, vx, vy, vz, row):
     return px, py, pz, vx, vy, vz
 
 
-@njit
+@njit_inline
 def collide_point(px, py, pz, vx, vy, vz, planes, spheres, capsules, boxes):
     """All colliders in order: planes, spheres, capsules, boxes. Each argument is a packed array
     (one row per collider), a tuple of such rows, or None (kind absent, compiled out)."""

@@ -7,12 +7,13 @@ Cloth ``b`` owns ``rows + 2`` grid rows; its two first rows are padding, so ever
 and no index needs a bounds check or a wrap-around select. Spring slot ``(d, i)`` is the spring
 from particle ``i`` along direction ``d`` (:data:`DIRECTIONS`); slots with no spring have
 ``k = nu = alive = 0``. Per substep, pass 1 stores each spring's ``g = f/|d|`` once; pass 2
-gathers ``g·d`` from the 12 slots of each particle and integrates into the other position/velocity
-buffer (double buffering: the passes read one buffer and write the other, so neighbours never see
-a half-updated state, and no kernel picks its buffer with an ``if``).
+gathers ``g·d`` from the 12 slots of each particle, integrates and resolves contacts into the
+other position/velocity buffer (double buffering: the passes read one buffer and write the other,
+so neighbours never see a half-updated state, and no kernel picks its buffer with an ``if``).
 
-All substeps of a control step run in one compiled call; a batch of cloths is split into groups
-(one per thread), each group runs all its substeps without synchronisation.
+The passes are serial ``njit_noalias`` functions (vectorised without a ``prange`` region per
+substep). All substeps of a control step run in one compiled call; a batch of cloths is split
+into groups (one per thread), each group runs all its substeps without synchronisation.
 """
 
 from __future__ import annotations
