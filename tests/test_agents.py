@@ -15,7 +15,7 @@ from agents import common, evaluate, plot_curves, train_ppo
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPTS = ("train_ppo", "evaluate", "enjoy", "plot_curves")
-TINY = {"rows": 6, "cols": 6}  # small cloth: fast steps, same task
+TINY = {"rows": 6, "cols": 6, "max_force": None}  # small cloth: fast steps (its scripted target tears at 2.2 N)
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:

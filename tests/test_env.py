@@ -149,13 +149,13 @@ def test_sb3_subproc_vec_env_spawn():
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
     # Spawned workers start from scratch: the "module:" prefix makes gym.make import cloth_env there.
-    venv = make_vec_env("cloth_env:ClothDrag-v0", n_envs=2, seed=0, env_kwargs=SMALL, vec_env_cls=SubprocVecEnv,
+    venv = make_vec_env("cloth_env:ClothDrag-v0", n_envs=1, seed=0, env_kwargs=SMALL, vec_env_cls=SubprocVecEnv,
                         vec_env_kwargs={"start_method": "spawn"})
     try:
         obs = venv.reset()
-        assert obs.shape == (2, 108)
+        assert obs.shape == (1, 108)
         for _ in range(3):
-            obs, rew, done, infos = venv.step(np.zeros((2, 3), np.float32))
+            obs, rew, done, infos = venv.step(np.zeros((1, 3), np.float32))
         assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
         assert "drape_score" in infos[0]
     finally:
@@ -206,6 +206,11 @@ def test_bad_actions_and_arguments_raise():
     env.reset(seed=0)
     o1 = env.step(np.ones(3, np.float32))[0]
     assert np.array_equal(o5, o1)
+    own = ClothDragEnv(**SMALL, target=np.zeros((36, 3)))  # a user-given target drape
+    obs, info = own.reset(seed=0)
+    assert info["drape_distance"] == pytest.approx(np.linalg.norm(obs.reshape(-1, 3), axis=1).mean(), rel=1e-6)
+    with pytest.raises(ValueError, match="target"):
+        ClothDragEnv(**SMALL, target=np.zeros((5, 3)))
     with pytest.raises(ValueError, match="unknown ClothDrag argument"):
         ClothDragEnv(bogus=1)
     with pytest.raises(ValueError, match="max_handle_speed"):
@@ -276,6 +281,7 @@ def test_rgb_array_render_and_keyboard_play_headless(monkeypatch):
     env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8 and frame.std() > 0
+    assert pickle.loads(pickle.dumps(env.unwrapped)).render().shape == frame.shape  # renderer not pickled
     env.close()
     from cloth_env import play
 

@@ -94,17 +94,13 @@ def smooth_scene(rows: int = 16, cols: int = 16) -> Scene:
     return Scene(model)
 
 
-def simulate(scene: Scene, integrator: str, substeps: int, t_end: float = T_END, control=None):
-    """Run ``t_end`` seconds; return the final state and the wall time of the run (s)."""
+def simulate(scene: Scene, integrator: str, substeps: int, t_end: float = T_END):
+    """Run ``t_end`` seconds from rest; return the final state and the wall time of the run (s)."""
     solver = Solver(scene, DT, substeps=substeps, integrator=integrator)
     state = solver.make_state()
-    n_steps = int(round(t_end / DT))
-    ctl = Control()
     start = time.perf_counter()
-    for i in range(n_steps):
-        if control is not None:
-            ctl = Control(handle_velocity=control(i * DT))
-        solver.step(state, control=ctl)
+    for _ in range(int(round(t_end / DT))):
+        solver.step(state)
     return state, time.perf_counter() - start
 
 

@@ -93,7 +93,10 @@ class ClothDragEnv(gym.Env):
     ``gust_tau``, ``dt``, ``substeps``, ``integrator``, ``max_handle_speed``, workspace, start
     noise, reward weights), plus ``observe_velocities``, ``observe_sphere``,
     ``terminate_on_success``, ``render_size`` (W, H pixels) and ``target`` (an (N, 3) array that
-    replaces the scripted target drape).
+    replaces the scripted target drape). ``max_force`` is per spring: a coarser grid has longer
+    springs that carry more force at the same cloth tension, so scale it with the grid spacing
+    (e.g. 4.5 N for 6 × 6); the env warns when its start or target drape is already torn.
+    Subprocess workers started with ``spawn`` need the id ``"cloth_env:ClothDrag-v0"``.
 
     ## Version History
     * v0: initial version.
@@ -204,6 +207,11 @@ class ClothDragEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+    def __getstate__(self) -> dict:
+        d = self.__dict__.copy()
+        d["_renderer"] = None  # pygame surfaces and windows do not pickle; a copy re-creates its own
+        return d
 
     # -- state ----------------------------------------------------------------------------------
     def get_state(self) -> dict:
