@@ -305,6 +305,8 @@ def main(argv=None) -> None:
     p.add_argument("--env-steps", type=int, default=None, help="env-steps per backend and repeat (default 128, quick 64)")
     p.add_argument("--max-procs", type=int, default=16, help="largest worker count of the process backends")
     p.add_argument("--num-envs", type=int, nargs="+", default=None, help="default 1 4 16 64 (quick 1 4 16)")
+    p.add_argument("--cloth", type=int, default=16, help="rows = cols of the backends table's cloth (default 16)")
+    p.add_argument("--backends-only", action="store_true", help="print only the backends table")
     p.add_argument("--cold", action=argparse.BooleanOptionalAction, default=None,
                    help="time the first step with an empty Numba cache (default on, off with --quick)")
     a = p.parse_args(argv)
@@ -312,16 +314,17 @@ def main(argv=None) -> None:
     env_steps = a.env_steps or (64 if a.quick else 128)
     nums = tuple(a.num_envs or (NUM_ENVS[:3] if a.quick else NUM_ENVS))
     cold = (not a.quick) if a.cold is None else a.cold
-    if repeats < 1 or env_steps < 1 or a.max_procs < 0 or min(nums) < 1:
-        p.error("--repeats, --env-steps, --num-envs must be >= 1 and --max-procs >= 0")
+    if repeats < 1 or env_steps < 1 or a.max_procs < 0 or min(nums) < 1 or not 3 <= a.cloth <= 256:
+        p.error("--repeats, --env-steps, --num-envs must be >= 1, --max-procs >= 0, --cloth in [3, 256]")
+    kwargs = {} if a.cloth == 16 else dict(rows=a.cloth, cols=a.cloth)
 
     from cloth_env.envs import task
-    substeps = task.make_solver(task.TaskConfig()).substeps
-    cmd = "python -m cloth_env.bench.throughput" + (" --quick" if a.quick else "")
-    print(f"`{cmd}` — default ClothDrag-v0 scene (16×16 cloth, {substeps} substeps per 0.05 s control step), "
+    substeps = task.make_solver(task.TaskConfig(**kwargs)).substeps
+    cmd = "python -m cloth_env.bench.throughput " + " ".join(argv if argv is not None else sys.argv[1:])
+    print(f"`{cmd.strip()}` — ClothDrag-v0 scene ({a.cloth}×{a.cloth} cloth, {substeps} substeps per 0.05 s control step), "
           f"uniform random actions, {repeats} repeats, medians; machine: {os.cpu_count()} cores.\n")
 
-    rows = bench_backends(nums, repeats, env_steps, a.max_procs)
+    rows = bench_backends(nums, repeats, env_steps, a.max_procs, kwargs)
     by = {(r["n"], r["backend"]): r["steps_per_s"] for r in rows}
     names = list(dict.fromkeys(r["backend"] for r in rows))
     print("| backend | " + " | ".join(f"{n} env{'s' if n > 1 else ''}" for n in nums) + " |")
@@ -342,6 +345,8 @@ def main(argv=None) -> None:
             cells.append("—" if ref is None else f"{nat / ref:.1f}×")
         print(f"| native / {other} | " + " | ".join(cells) + " |")
 
+    if a.backends_only:
+        return
     n_host = 16 if 16 in nums else max(nums)
     hs = host_share(n_host)
     rest = hs["total"] - hs["solver"] - hs["resets"]
