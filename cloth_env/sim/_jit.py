@@ -27,6 +27,10 @@ njit_parallel = numba.njit(parallel=True, **_FLAGS)
 
 prange = numba.prange
 
+# Serial drivers call parallel kernels. Loaded from the cache, such a driver does not start the
+# threading layer and its first parallel region segfaults; get_num_threads() starts it
+# (public API, idempotent), so every module that compiles through this file is safe.
+numba.get_num_threads()
 
 
 @register_pass(mutates_CFG=False, analysis_only=True)

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from .._jit import njit, njit_parallel, prange
@@ -29,11 +28,6 @@ from .springs import spring_forces
 # freezes them, edit this file to change them.
 CG_RTOL = 1e-8
 CG_MAX_ITER = 2000
-
-# The drivers are serial functions that call parallel kernels. Loaded from numba's cache, such a
-# function does not start the threading layer itself and the first parallel region segfaults;
-# get_num_threads() starts it (public API, idempotent).
-numba.get_num_threads()
 
 
 @njit

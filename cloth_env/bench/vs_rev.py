@@ -1,4 +1,4 @@
-"""Side-by-side benchmark of the stencil path against the original kernels (engineer B).
+"""Side-by-side benchmark of the stencil path against the original kernels .
 
 The original package is taken from git (revision ``OLD_REV``, default 64377b3, the kernels before
 the stencil path) into a temporary directory and imported as ``cloth_env_old``; both are stepped
@@ -7,9 +7,9 @@ per spring-substep. ``--cpu`` uses process CPU time instead of wall time (steadi
 machine; meaningless with 2 threads, where spinning workers count). ``--compile`` instead times
 the first ``Solver.step`` in fresh subprocesses: cold (empty ``NUMBA_CACHE_DIR``) and warm.
 
-    NUMBA_NUM_THREADS=1 python docs_fragments/B_bench.py 7 [--cpu]
-    NUMBA_NUM_THREADS=2 python docs_fragments/B_bench.py 7
-    python docs_fragments/B_bench.py --compile
+    NUMBA_NUM_THREADS=1 python -m cloth_env.bench.vs_rev 7 [--cpu]
+    NUMBA_NUM_THREADS=2 python -m cloth_env.bench.vs_rev 7
+    python -m cloth_env.bench.vs_rev --compile
 """
 
 import os
@@ -18,7 +18,7 @@ import sys
 import tempfile
 import time
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 OLD_REV = os.environ.get("OLD_REV", "64377b3")
 
 
