@@ -65,11 +65,11 @@ def plot(runs: list[Path], metric: str, out: Path, baselines: dict[str, float] |
     t, mean, std = aggregate(curves)
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
     for (tr, yr), r in zip(curves, runs):
-        ax.plot(tr, yr, lw=0.8, alpha=0.35, label=None)
+        ax.plot(tr, yr, lw=0.8, alpha=0.4, color="C0", label=None)  # single seeds
     ax.plot(t, mean, lw=2, color="C0", label=f"PPO, mean ± std over {len(runs)} seed{'s' * (len(runs) > 1)}")
     ax.fill_between(t, mean - std, mean + std, color="C0", alpha=0.25)
     for i, (name, value) in enumerate((baselines or {}).items()):
-        ax.axhline(value, ls="--", lw=1.2, color=f"C{i + 1}", label=name)
+        ax.axhline(value, ls="--", lw=1.2, color=f"C{i + 1}", label=f"{name} baseline")
     ax.set_xlabel("environment steps")
     ax.set_ylabel(METRICS[metric][1])
     ax.set_title(title or f"{common.read_run_args(runs[0])['env']}: evaluation {METRICS[metric][1]}")

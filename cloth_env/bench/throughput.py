@@ -90,6 +90,20 @@ class _SB3:
         self.venv.close()
 
 
+class _OneThread(_Gym):
+    """Native env with the kernels on one Numba thread: on a loaded machine a parallel region waits
+    for a second core (this row shows what that costs)."""
+
+    def step(self, actions):
+        import numba
+        old = numba.get_num_threads()
+        numba.set_num_threads(1)
+        try:
+            self.venv.step(actions)
+        finally:
+            numba.set_num_threads(old)
+
+
 def _backends(n, max_procs, kwargs):
     """name → builder; None where not run (too many worker processes)."""
     import gymnasium as gym
@@ -109,6 +123,7 @@ def _backends(n, max_procs, kwargs):
                               ) if procs_ok else None,
         "native ClothDragVectorEnv": lambda: _Gym(ClothDragVectorEnv(n, **kwargs)),
         "native, SB3 adapter": lambda: _SB3(ClothDragSB3VecEnv(n, **kwargs)),
+        "native, 1 Numba thread": lambda: _OneThread(ClothDragVectorEnv(n, **kwargs)),
     }
 
 
