@@ -8,6 +8,9 @@ tolerance (1e-12 of the largest value) is far above round-off and far below any 
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
 
 import numba
 import numpy as np
@@ -113,9 +116,17 @@ def test_non_grid_models_use_the_general_kernels():
     np.testing.assert_allclose(s1.x, s2.x, rtol=0, atol=1e-12)
 
 
-@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 Numba threads")
 def test_thread_groups_give_identical_results():
     """Cloths of a batch are independent: splitting them over threads changes nothing, bit for bit."""
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        # This process was started with one Numba thread (agents/ pins it for SB3 workers):
+        # run the check in a fresh interpreter that has two.
+        env = dict(os.environ, NUMBA_NUM_THREADS="2")
+        node = f"{__file__}::test_thread_groups_give_identical_results"
+        r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", node],
+                           env=env, capture_output=True, text=True)
+        assert r.returncode == 0 and " passed" in r.stdout, r.stdout + r.stderr
+        return
     model = build_grid_cloth(6, 6, width=0.3, height=0.3)
     out = [run_both(plain(model), 5, steps=2, threads=t)[0] for t in (1, 2)]
     np.testing.assert_array_equal(out[0].x, out[1].x)

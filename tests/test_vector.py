@@ -36,17 +36,21 @@ def assert_same_infos(a: dict, b: dict):
 
 
 def test_make_vec_vector_entry_point_returns_native_env():
-    envs = gym.make_vec("ClothDrag-v0", 3, vectorization_mode="vector_entry_point", rows=6, cols=6)
+    # max_force=4.5: the 6×6 cloth's longer springs would tear the scripted target at 2.2 N.
+    envs = gym.make_vec("ClothDrag-v0", 3, vectorization_mode="vector_entry_point", rows=6, cols=6,
+                        max_force=4.5)
     assert isinstance(envs.unwrapped, ClothDragVectorEnv)
     assert envs.num_envs == 3 and envs.unwrapped.max_episode_steps == 150
     assert envs.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
-    single = gym.make("ClothDrag-v0", rows=6, cols=6)
+    single = gym.make("ClothDrag-v0", rows=6, cols=6, max_force=4.5)
     assert envs.single_observation_space == single.observation_space
     assert envs.single_action_space == single.action_space
     assert envs.observation_space.shape == (3, 6 * 6 * 3)
     envs.close()
 
 
+# KW is deliberately tear-prone (that is what makes terminations happen), target included.
+@pytest.mark.filterwarnings("ignore:ClothDrag.*tore in the scripted reference")
 def test_same_as_sync_vector_env_across_autoresets_terminations_and_instability():
     n, steps = 4, 7
     native, sync = pair(n, steps)
@@ -99,10 +103,10 @@ def test_reset_mask_resets_only_the_masked_sub_envs_like_sync():
 
 
 def test_seed_s_gives_sub_env_i_the_single_env_of_seed_s_plus_i():
-    envs = ClothDragVectorEnv(3, rows=6, cols=6)
+    envs = ClothDragVectorEnv(3, rows=6, cols=6, max_force=4.5)
     obs, _ = envs.reset(seed=7)
     for i in range(3):
-        single = gym.make("ClothDrag-v0", rows=6, cols=6)
+        single = gym.make("ClothDrag-v0", rows=6, cols=6, max_force=4.5)
         o, _ = single.reset(seed=7 + i)
         np.testing.assert_array_equal(obs[i], o)
     assert envs.np_random_seed == (7, 8, 9)
@@ -113,12 +117,12 @@ def test_seed_s_gives_sub_env_i_the_single_env_of_seed_s_plus_i():
 
 def test_bad_input_raises_value_error():
     with pytest.raises(ValueError, match="num_envs"):
-        ClothDragVectorEnv(0, rows=6, cols=6)
+        ClothDragVectorEnv(0, rows=6, cols=6, max_force=4.5)
     with pytest.raises(ValueError, match="max_episode_steps"):
-        ClothDragVectorEnv(2, max_episode_steps=0, rows=6, cols=6)
+        ClothDragVectorEnv(2, max_episode_steps=0, rows=6, cols=6, max_force=4.5)
     with pytest.raises(ValueError, match="rows"):
         ClothDragVectorEnv(2, rows=1)
-    envs = ClothDragVectorEnv(2, rows=6, cols=6)
+    envs = ClothDragVectorEnv(2, rows=6, cols=6, max_force=4.5)
     with pytest.raises(gym.error.ResetNeeded):
         envs.step(np.zeros((2, 3)))
     envs.reset(seed=0)
@@ -133,7 +137,7 @@ def test_bad_input_raises_value_error():
     with pytest.raises(ValueError, match="reset option"):
         envs.reset(options={"nope": 1})
     with pytest.raises(ValueError, match="render_mode"):
-        ClothDragVectorEnv(2, render_mode="ascii", rows=6, cols=6)
+        ClothDragVectorEnv(2, render_mode="ascii", rows=6, cols=6, max_force=4.5)
 
 
 def test_render_draws_sub_env_zero_like_the_single_env():

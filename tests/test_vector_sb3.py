@@ -13,6 +13,8 @@ import cloth_env  # noqa: F401
 from cloth_env.envs.sb3_vec import ClothDragSB3VecEnv
 
 KW = dict(rows=6, cols=6, wind=(0.0, 0.3, 0.0), gust_std=0.2, destroy_fraction=0.02)
+# KW is deliberately tear-prone (so terminations happen); its scripted target tears too.
+pytestmark = pytest.mark.filterwarnings("ignore:ClothDrag.*tore in the scripted reference")
 TOL = 1e-5  # absolute (measured: bit-identical)
 
 
