@@ -65,11 +65,10 @@ def amplitude_growth(scene: Scene, name: str, h: float, steps: int) -> float:
     return max(stretch, np.linalg.norm(st.v[1] - st.v[0]) / omega) / a0
 
 
-@pytest.mark.parametrize("name", EXPLICIT)
-@pytest.mark.parametrize("k,nu", [(10.0, 0.0), (10.0, 0.2)])  # damping ratio 0 and ≈ 0.45
+# Damping ratio 0 and ≈ 0.45; undamped forward Euler has no stable step at all (its own test below).
+@pytest.mark.parametrize("name,k,nu", [(n, 10.0, nu) for n in EXPLICIT for nu in (0.0, 0.2)
+                                       if not (n == "explicit_euler" and nu == 0.0)])
 def test_single_spring_stability_limit_matches_theory(name, k, nu):
-    if name == "explicit_euler" and nu == 0.0:
-        pytest.skip("forward Euler has no stable step without damping (checked below)")
     scene = single_spring(k, nu)
     omega, c = math.sqrt(2 * k / 0.01), 2 * nu / 0.01
     h_star = INTEGRATORS[name].stability(omega, c)
