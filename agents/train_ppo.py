@@ -208,7 +208,9 @@ def train(argv: list[str] | None = None) -> Path:
     run.mkdir(parents=True, exist_ok=True)
 
     venv = common.make_vec_env(env_id, n_envs, env_kwargs, vec=args.vec, monitor_dir=run / "monitor")
-    eval_env = common.make_vec_env(env_id, 1, env_kwargs, vec="dummy")
+    # Same wrapper stack as the training env (native: VecMonitor outside the batch env), so
+    # EvalCallback can copy the VecNormalize statistics layer by layer.
+    eval_env = common.make_vec_env(env_id, 1, env_kwargs, vec="native" if args.vec == "native" else "dummy")
     norm = script["normalize"]
     gamma = float(ppo_kwargs.get("gamma", 0.99))
     if norm is not None:

@@ -192,6 +192,22 @@ def test_obs_finite_in_space_and_reward_is_sum_of_terms_under_extreme_actions():
     assert ended_destroyed >= 1  # yanking tears the cloth apart
 
 
+def test_reward_scale_shapes_the_reward_not_the_drape_score():
+    acts = [np.array([0.3, 0.5, 0.4], np.float32)] * 6
+    plain, sharp = small(), small(reward_scale=0.01)
+    for env in (plain, sharp):
+        env.reset(seed=4)
+    for a in acts:
+        _, r0, *_, i0 = plain.step(a)
+        _, r1, *_, i1 = sharp.step(a)
+        assert i0["drape_score"] == i1["drape_score"]  # same physics, same metric
+        assert r0 == i0["drape_score"] + i0["reward_tear"]  # default: the reward is the score
+        assert i1["reward_drape"] == pytest.approx(np.exp(-i1["drape_distance"] / 0.01), rel=1e-12)
+        assert i1["reward_drape"] < i1["drape_score"]
+    with pytest.raises(ValueError, match="reward_scale"):
+        ClothDragEnv(reward_scale=0.0)
+
+
 def test_bad_actions_and_arguments_raise():
     env = small()
     env.reset(seed=0)

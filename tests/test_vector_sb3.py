@@ -89,13 +89,14 @@ def test_ppo_trains_through_train_ppo_vec_native(tmp_path):
 
     run = train_ppo.train(["--env", "ClothDrag-v0", "--env-kwargs", json.dumps({"rows": 6, "cols": 6}),
                            "--vec", "native", "--n-envs", "4", "--total-timesteps", "128",
-                           "--params", "n_steps=32", "batch_size=64", "n_epochs=1", "--eval-freq", "0",
+                           "--params", "n_steps=32", "batch_size=64", "n_epochs=1", "--eval-freq", "64", "--eval-episodes", "1",
                            "--save-freq", "0", "--log-dir", str(tmp_path), "--run-name", "native",
                            "--no-progress-bar"])
     stats = json.loads((run / "train_stats.json").read_text())
     assert stats["timesteps"] == 128 and stats["vec"] == "native"
     assert (run / "model.zip").is_file()
     assert list((run / "monitor").glob("*.monitor.csv"))
+    assert len(np.load(run / "evaluations.npz")["timesteps"]) == 2  # VecNormalize synced to the eval env
 
 
 def test_ppo_through_native_equals_ppo_through_dummy_vec_env():

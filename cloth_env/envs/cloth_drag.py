@@ -58,10 +58,12 @@ class ClothDragEnv(gym.Env):
 
     | term (``info`` key) | value                                  | range          |
     |---------------------|----------------------------------------|----------------|
-    | ``reward_drape``    | ``exp(-D / drape_scale)``, scale 0.05 m | (0, 1]         |
+    | ``reward_drape``    | ``exp(-D / reward_scale)``, scale 0.05 m | (0, 1]        |
     | ``reward_tear``     | ``-tear_penalty × springs torn this step`` (1 per spring) | ≤ 0 |
 
-    ``reward = reward_drape + reward_tear`` exactly. The hanging start scores ≈ 0.01 per step, the
+    ``reward = reward_drape + reward_tear`` exactly. ``reward_scale`` defaults to ``drape_scale``
+    (0.05 m), so the drape term equals ``info["drape_score"]``; a smaller ``reward_scale`` is
+    reward shaping that pays more for the last millimetres and leaves the metric unchanged. The hanging start scores ≈ 0.01 per step, the
     scripted drape ≈ 1. ``info`` also holds: ``drape_distance`` D (m), ``drape_score``,
     ``coverage`` (fraction of the sphere's upper 60° cap with cloth within 0.75 grid spacings of
     its surface), ``max_strain`` (largest spring strain), ``torn`` (springs torn this step),

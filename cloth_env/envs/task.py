@@ -69,6 +69,7 @@ class TaskConfig:
     start_offset: float = 0.02  # handle start offset ~ U(-a, a)³ (m)
     start_velocity_noise: float = 0.02  # free-particle velocity noise σ (m/s)
     drape_scale: float = 0.05  # m, drape score = exp(-mean distance / drape_scale)
+    reward_scale: float | None = None  # m, drape reward = exp(-mean distance / reward_scale); None = drape_scale
     success_distance: float = 0.03  # m, success when mean distance ≤ this and not destroyed
     tear_penalty: float = 1.0  # reward per torn spring
     destroy_fraction: float = 0.05  # destroyed when more than this fraction of springs is torn
@@ -106,6 +107,8 @@ class TaskConfig:
         start = np.array([self.size, 0.0, self.pin_height])
         if np.any(start - self.start_offset < lo) or np.any(start + self.start_offset > hi):
             raise ValueError(f"the handle start {start} ± start_offset must lie inside the workspace")
+        if self.reward_scale is not None:
+            set_("reward_scale", check.positive("reward_scale", self.reward_scale))
         if self.max_force is not None:
             set_("max_force", check.positive("max_force", self.max_force, allow_inf=True))
         if self.drag is not None:
@@ -364,9 +367,13 @@ def is_destroyed(torn_total: np.ndarray, alive: np.ndarray, handle_mask: np.ndar
     return (np.asarray(torn_total) > cfg.destroy_fraction * n) | detached
 
 
-def reward_terms(score: np.ndarray, torn_step: np.ndarray, cfg: TaskConfig) -> dict[str, np.ndarray]:
-    """Per-step reward terms; the reward is their sum (exactly, in float64)."""
-    return {"reward_drape": np.asarray(score, dtype=np.float64),
+def reward_terms(distance: np.ndarray, torn_step: np.ndarray, cfg: TaskConfig) -> dict[str, np.ndarray]:
+    """Per-step reward terms; the reward is their sum (exactly, in float64).
+
+    The drape term is the drape score, or with ``reward_scale`` set the same exponential with a
+    sharper (or softer) length scale: the score stays the task's metric, the reward is shaping."""
+    scale = cfg.drape_scale if cfg.reward_scale is None else cfg.reward_scale
+    return {"reward_drape": np.exp(-np.asarray(distance, dtype=np.float64) / scale),
             "reward_tear": -cfg.tear_penalty * np.asarray(torn_step, dtype=np.float64)}
 
 
@@ -408,7 +415,7 @@ def evaluate(x: np.ndarray, alive: np.ndarray, torn_step: np.ndarray, torn_total
     """All per-step task quantities: metrics, reward terms, reward, success, destroyed."""
     dist = mean_distance(x, reference)
     score = drape_score(dist, cfg)
-    terms = reward_terms(score, torn_step, cfg)
+    terms = reward_terms(dist, torn_step, cfg)
     destroyed = is_destroyed(torn_total, alive, handle_mask, cfg)
     out = {
         "drape_distance": dist,
