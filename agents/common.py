@@ -309,3 +309,17 @@ def summarize(values) -> tuple[float, float]:
     if a.size == 0:
         raise ValueError("summarize needs at least one value")
     return float(a.mean()), float(a.std())
+
+
+# -- Ray (agents/train_rllib.py, agents/sweep.py) ----------------------------------------------------
+def ray_runtime_env(ship_code: bool, **env_vars: str) -> dict[str, Any]:
+    """``runtime_env`` of the Ray jobs: ``agents`` always shipped (it is not an installed package),
+    ``cloth_env`` too with ``ship_code``; workers run with ``NUMBA_NUM_THREADS=1`` so concurrent
+    actors share the cores instead of oversubscribing them."""
+    modules = [str(AGENTS_DIR)]
+    if ship_code:
+        modules.append(str(Path(cloth_env.__file__).parent))
+    # Numba's cache (__pycache__/*.nbi, *.nbc: ~80 MB) is built for this CPU: each node compiles its own.
+    return {"py_modules": modules, "excludes": ["__pycache__"],
+            "env_vars": {"NUMBA_NUM_THREADS": "1", **env_vars}}
+

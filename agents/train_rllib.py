@@ -23,8 +23,10 @@ Examples::
     python -m agents.train_rllib --address auto --num-env-runners 16 --envs-per-runner 8 --ship-code
 
 On a cluster (``ray start --head`` on one node, ``ray start --address HEAD:6379`` on the others),
-every node needs the dependencies (``pip install "cloth-env[train,ray]"``); ``--ship-code`` sends
-this checkout's ``cloth_env`` and ``agents`` packages to the workers, or install the package there.
+every node needs the dependencies (``pip install "cloth-env[train,ray]"``). ``agents`` (not an installed
+package) always travels with the job; ``--ship-code`` sends this checkout's ``cloth_env`` too, instead
+of the version installed on the nodes. Ray starts its workers at nice 15: on a shared machine they
+yield to every normal-priority process.
 """
 
 from __future__ import annotations
@@ -59,7 +61,6 @@ PROGRESS_FILE = "progress.csv"
 VECTORIZE = {"auto": None, "native": "vector_entry_point", "sync": "sync", "async": "async"}
 # Cloth metrics averaged over the episodes that ended in an iteration (logged by log_cloth_metrics).
 EPISODE_METRICS = ("drape_score", "is_success", "torn")
-REPO_ROOT = common.AGENTS_DIR.parent
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -97,8 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-cpus", type=int, default=None,
                    help="logical CPUs of a local instance (default: enough for the driver and the runners)")
     p.add_argument("--ship-code", action="store_true",
-                   help="send cloth_env and agents to the workers (runtime_env py_modules) instead of "
-                        "relying on the package being installed on every node")
+                   help="send this checkout's cloth_env to the workers (runtime_env py_modules) instead of "
+                        "using the one installed on every node")
     p.add_argument("--no-progress-bar", action="store_true", help="print one line per iteration instead")
     return p
 
@@ -125,10 +126,23 @@ def load_entry(env_id: str, path: str | os.PathLike, params: list[str] | None) -
     return entry
 
 
+def env_spec(env_id: str) -> gym.envs.registration.EnvSpec:
+    """The registered spec of ``env_id`` ("pkg:Env-v0" imports pkg first, as gym.make does)."""
+    module, _, name = env_id.rpartition(":")
+    try:
+        if module:
+            import importlib
+
+            importlib.import_module(module)
+        return gym.spec(name)
+    except (ImportError, gym.error.Error) as e:
+        raise ValueError(f"--env {env_id!r} is not a registered Gymnasium env id: {e}") from None
+
+
 def vectorize_mode(env_id: str, choice: str) -> str:
     if choice != "auto":
         return VECTORIZE[choice]
-    spec = gym.spec(env_id)
+    spec = env_spec(env_id)
     return "vector_entry_point" if spec.vector_entry_point is not None else "sync"
 
 
@@ -173,20 +187,15 @@ def log_cloth_metrics(*, episode, metrics_logger=None, **kwargs) -> None:
 def init_ray(args, num_env_runners: int) -> None:
     import ray
 
-    env_vars = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}  # one core per actor, no oversubscription
-    runtime_env: dict[str, Any] = {"env_vars": env_vars}
-    if args.ship_code:
-        import cloth_env
-
-        runtime_env["py_modules"] = [str(Path(cloth_env.__file__).parent), str(common.AGENTS_DIR)]
-    else:  # agents/ is not an installed package: point local workers at this checkout
-        env_vars["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO_ROOT), os.environ.get("PYTHONPATH")]))
+    runtime_env = common.ray_runtime_env(args.ship_code, OMP_NUM_THREADS="1")
     if args.address:
         ray.init(address=args.address, runtime_env=runtime_env, log_to_driver=False)
     else:
-        # Logical CPUs: the driver (learner) and every runner ask for one; oversubscribing 2 cores is fine.
+        # A fresh instance even if another user's cluster runs here. Logical CPUs: the driver (learner)
+        # and every runner ask for one; oversubscribing the cores is fine.
         num_cpus = args.num_cpus or max(os.cpu_count() or 1, num_env_runners + 1)
-        ray.init(num_cpus=num_cpus, include_dashboard=False, runtime_env=runtime_env, log_to_driver=False)
+        ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, runtime_env=runtime_env,
+                 log_to_driver=False)
 
 
 # -- evaluation ---------------------------------------------------------------------------------------
@@ -199,7 +208,7 @@ def module_policy(checkpoint: Path) -> evaluate.Policy:
     path = checkpoint / COMPONENT_LEARNER_GROUP / COMPONENT_LEARNER / COMPONENT_RL_MODULE / DEFAULT_MODULE_ID
     if not path.is_dir():
         raise ValueError(f"{str(checkpoint)!r} is not an RLlib PPO checkpoint (no {path.relative_to(checkpoint)})")
-    module = RLModule.from_checkpoint(path)
+    module = RLModule.from_checkpoint(str(path.resolve()))  # Ray reads a relative path as a URI
     dist_cls = module.get_inference_action_dist_cls()
 
     def act(obs: np.ndarray) -> np.ndarray:
@@ -264,7 +273,7 @@ def _setup_run(args) -> tuple[Path, dict[str, Any]]:
         settings["runners"].update(num_env_runners=args.num_env_runners, envs_per_runner=args.envs_per_runner)
         return run, settings
     env_id = _ray_env_id(args.env)
-    gym.spec(env_id)  # unknown ids fail here, not inside a Ray actor
+    env_spec(env_id)  # unknown ids fail here, not inside a Ray actor
     entry = load_entry(env_id, args.conf, args.params)
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     run = Path(args.log_dir) / (args.run_name or f"rllib_{env_id.split(':')[-1]}_s{args.seed}_{stamp}")
