@@ -43,3 +43,13 @@ def test_map_classifier_sees_explicit_blow_up_beyond_the_bound(name):
 @pytest.mark.parametrize("name", ["implicit_euler", "xpbd"])
 def test_unconditionally_stable_at_the_stiff_corner_of_the_map(name):
     assert classify(map_scene(1e7), name, 1 / 30) == "stable"
+
+
+def test_soak_runs_at_least_the_steps_asked_and_counts_nothing_bad():
+    from cloth_env.bench.soak import POLICIES, soak
+
+    small = {"rows": 6, "cols": 6, "max_force": 4.5, "max_episode_steps": 8}
+    r = soak(25, {"small": small}, seed0=7, log=lambda *a: None)
+    t = r["totals"]
+    assert t["steps"] == 7 * len(POLICIES) >= 25  # 25 / 4 policies rounds up to 7 each
+    assert t["episodes"] >= len(POLICIES) and t["bad_obs"] == t["out_of_space"] == t["bad_reward"] == 0

@@ -87,7 +87,7 @@ def _check_obs(env, obs, counts: dict) -> None:
 def soak(steps: int, scenes: dict, seed0: int = 0, log=print) -> dict:
     import gymnasium as gym
 
-    per = max(1, steps // (len(scenes) * len(POLICIES)))
+    per = max(1, -(-steps // (len(scenes) * len(POLICIES))))  # round up: at least `steps` in all
     totals = dict(steps=0, episodes=0, bad_obs=0, out_of_space=0, bad_reward=0, diverged=0)
     per_scene = {}
     envs = {name: gym.make(ENV_ID, **kw) for name, kw in scenes.items()}
