@@ -13,6 +13,7 @@ import glob
 import json
 import os
 import re
+import sys
 from pathlib import Path
 from typing import Any, Callable
 
@@ -302,6 +303,18 @@ def load_obs_normalizer(stats: Path | None, env_id: str, env_kwargs: dict[str, A
     norm.training = False
     norm.norm_reward = False
     return norm
+
+
+def cli_main(run: Callable[[list[str] | None], Any], argv: list[str] | None = None,
+             failed: Callable[[Any], bool] = lambda result: False) -> int:
+    """Exit code of a script's ``main``: a ``ValueError`` (bad input) is printed as ``error: ...``
+    and gives 2, as argparse does; ``failed(result)`` True gives 1, otherwise 0."""
+    try:
+        result = run(argv)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 1 if failed(result) else 0
 
 
 def summarize(values) -> tuple[float, float]:

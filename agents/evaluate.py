@@ -221,12 +221,7 @@ def evaluate(argv: list[str] | None = None) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        evaluate(argv)
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    return 0
+    return common.cli_main(evaluate, argv)
 
 
 if __name__ == "__main__":

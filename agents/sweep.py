@@ -463,12 +463,7 @@ def sweep(argv: list[str] | None = None) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        out = sweep(argv)
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    return 1 if out["failed"] else 0
+    return common.cli_main(sweep, argv, failed=lambda out: bool(out["failed"]))
 
 
 if __name__ == "__main__":

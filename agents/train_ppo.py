@@ -25,6 +25,7 @@ if __package__ in (None, ""):  # `python agents/train_ppo.py`: make `agents` imp
 import argparse
 import json
 import os
+import pickle
 import platform
 import sys
 import time
@@ -61,6 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run-name", default=None, help="run directory name (default: <env>_s<seed>_<time>)")
     p.add_argument("--resume", default=None, metavar="PATH",
                    help="continue a run: its directory (final model, else latest checkpoint) or a model .zip")
+    p.add_argument("--init-from", default=None, metavar="PATH",
+                   help="start a new run from a trained run's policy and observation statistics (its final "
+                        "model; like rl-zoo's --trained-agent): fine-tune it with other env kwargs, e.g. "
+                        "another reward, and other hyperparameters; the observations must match")
     p.add_argument("--eval-freq", type=int, default=None,
                    help="env steps between evaluations (default: total/20); 0 disables evaluation")
     p.add_argument("--eval-episodes", type=int, default=None,
@@ -177,6 +182,8 @@ def _setup_run(args) -> tuple[Path, dict[str, Any], Path | None, Path | None]:
         entry["n_envs"] = args.n_envs
     if args.total_timesteps is not None:
         entry["n_timesteps"] = args.total_timesteps
+    if args.resume and args.init_from:
+        raise ValueError("--resume and --init-from exclude each other (continue a run, or start one from it)")
     if args.resume:
         before = old["flags"].get("eval_episodes") or 10
         if args.eval_episodes not in (None, before):
@@ -201,6 +208,11 @@ def train(argv: list[str] | None = None) -> Path:
 
     torch.set_num_threads(args.torch_threads)
     run, settings, resume_model, resume_stats = _setup_run(args)
+    init_model = init_stats = None
+    if args.init_from:
+        init_model, init_stats = common.model_and_stats(args.init_from, "final")
+        if init_stats is not None and common.split_hyperparams(settings["hyperparams"])[0]["normalize"] is None:
+            raise ValueError(f"--init-from {args.init_from!r} normalised its observations; set normalize here too")
     env_id, env_kwargs, entry = settings["env"], settings["env_kwargs"], settings["hyperparams"]
     script, ppo_kwargs = common.split_hyperparams(entry)
     n_envs, total = script["n_envs"], script["n_timesteps"]
@@ -221,6 +233,9 @@ def train(argv: list[str] | None = None) -> Path:
             venv.training = True
         else:
             venv = VecNormalize(venv, gamma=gamma, **norm)
+            if init_stats is not None:  # the observations mean the same; the reward may not: fresh stats
+                with open(init_stats, "rb") as f:
+                    venv.obs_rms = pickle.load(f).obs_rms  # what VecNormalize.load unpickles
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False, gamma=gamma,
                                 **{k: v for k, v in norm.items() if k != "norm_reward"})
     eval_env.seed(args.seed + 10_000)  # evaluation episodes differ from training episodes
@@ -232,6 +247,13 @@ def train(argv: list[str] | None = None) -> Path:
     else:
         model = PPO(script["policy"], venv, seed=args.seed, device=args.device, verbose=args.verbose,
                     tensorboard_log=str(run / "tb"), **ppo_kwargs)
+        if init_model is not None:
+            old = PPO.load(str(init_model), device=args.device)
+            if old.observation_space != model.observation_space or old.action_space != model.action_space:
+                raise ValueError(f"--init-from {args.init_from!r}: its observation/action spaces "
+                                 f"{old.observation_space.shape}/{old.action_space.shape} differ from this env's "
+                                 f"{model.observation_space.shape}/{model.action_space.shape}")
+            model.set_parameters(str(init_model), exact_match=True, device=args.device)
         remaining = total
 
     previous_args = common.read_run_args(run) if resume_model is not None else None
@@ -239,6 +261,7 @@ def train(argv: list[str] | None = None) -> Path:
         json.dump({**settings, "seed": args.seed, "vec": args.vec, "n_envs": n_envs, "total_timesteps": total,
                    "conf": args.conf, "argv": sys.argv if argv is None else ["agents.train_ppo", *argv],
                    "resumed_from": None if resume_model is None else str(resume_model),
+                   "initialised_from": None if init_model is None else str(init_model),
                    "versions": _versions(), "flags": vars(args), "previous": previous_args}, f, indent=2)
     with open(run / common.CONFIG_FILE, "w") as f:
         yaml.safe_dump({env_id.split(":")[-1]: entry}, f, sort_keys=True)
@@ -295,12 +318,7 @@ def train(argv: list[str] | None = None) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        train(argv)
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    return 0
+    return common.cli_main(train, argv)
 
 
 if __name__ == "__main__":

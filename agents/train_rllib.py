@@ -414,12 +414,7 @@ def run_script(argv: list[str] | None = None) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        run_script(argv)
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    return 0
+    return common.cli_main(run_script, argv)
 
 
 if __name__ == "__main__":

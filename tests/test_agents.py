@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents import common, evaluate, plot_curves, train_ppo
+from agents import common, evaluate, plot_curves, reward_audit, train_ppo
 
 ROOT = Path(__file__).resolve().parent.parent
-SCRIPTS = ("train_ppo", "evaluate", "enjoy", "plot_curves")
+SCRIPTS = ("train_ppo", "evaluate", "enjoy", "plot_curves", "reward_audit")
 TINY = {"rows": 6, "cols": 6, "max_force": None}  # small cloth: fast steps (its scripted target tears at 2.2 N)
 
 
@@ -146,6 +146,35 @@ def test_resume_continues_the_run_and_its_curve(cloth_run, tmp_path):
     assert common.read_run_args(run)["resumed_from"].endswith("rl_model_256_steps.zip")
 
 
+def test_init_from_fine_tunes_with_another_reward(cloth_run, tmp_path):
+    """A new run that starts from the tiny run's weights and observation statistics."""
+    import pickle
+
+    from stable_baselines3 import PPO
+
+    new_env = {**TINY, "reward_mode": "log_progress"}
+    argv = ["--init-from", str(cloth_run), "--env-kwargs", json.dumps(new_env), "--n-envs", "1",
+            "--vec", "dummy", "--total-timesteps", "64", "--params", "n_steps=64", "batch_size=64",
+            "n_epochs=1", "learning_rate=0.0", "gamma=0.999", "--eval-freq", "0", "--save-freq", "0",
+            "--log-dir", str(tmp_path), "--no-progress-bar"]
+    run = train_ppo.train([*argv, "--run-name", "fine"])
+    old, new = PPO.load(cloth_run / "model.zip"), PPO.load(run / "model.zip")
+    for a, b in zip(old.policy.state_dict().values(), new.policy.state_dict().values()):
+        assert np.array_equal(a.numpy(), b.numpy())  # learning rate 0: the weights it started from
+    with open(cloth_run / "vecnormalize.pkl", "rb") as f:
+        old_norm = pickle.load(f)
+    with open(run / "vecnormalize.pkl", "rb") as f:
+        new_norm = pickle.load(f)
+    assert new_norm.obs_rms.count == pytest.approx(old_norm.obs_rms.count + 65, abs=1e-3)  # carried over, + reset and 64 steps
+    assert new_norm.ret_rms.count == pytest.approx(64, abs=1e-3)  # a new reward: fresh return statistics
+    args = common.read_run_args(run)
+    assert args["env_kwargs"] == new_env and args["initialised_from"].endswith("model.zip")
+    with pytest.raises(ValueError, match="observation/action spaces"):
+        train_ppo.train([*argv, "--run-name", "bad", "--env-kwargs", json.dumps({**TINY, "horizon": 10, "observe_time": True})])
+    with pytest.raises(ValueError, match="exclude each other"):
+        train_ppo.train(["--resume", str(cloth_run), "--init-from", str(cloth_run)])
+
+
 def test_plot_curves_and_enjoy(cloth_run, tmp_path):
     out = tmp_path / "curve.png"
     assert plot_curves.main([str(cloth_run), str(cloth_run), "--out", str(out)]) == 0
@@ -178,3 +207,23 @@ def test_notebook_runs_with_a_tiny_budget(tmp_path):
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not [o for o in outputs if o.get("output_type") == "error"]
     assert any("image/png" in o.get("data", {}) for o in outputs)
+
+
+def test_reward_audit_rescoring_matches_the_env_rewards(cloth_run):
+    """The audit re-scores recorded steps; for each mode that must equal what the env pays."""
+    import gymnasium as gym
+
+    rows = reward_audit.audit([str(cloth_run), "--baselines", "scripted", "--episodes", "1",
+                               "--gammas", "1", "0.9"])
+    assert set(rows) == {"PPO tiny", "scripted"}
+    scripted = rows["scripted"]
+    for mode in ("score", "log", "log_progress"):
+        env = gym.make("ClothDrag-v0", **TINY, reward_mode=mode)
+        (ep,) = evaluate.run_episodes(env, evaluate.baseline_policies(["scripted"])["scripted"], [1000])
+        assert scripted[f"{mode} γ=1"] == pytest.approx(ep["return"], rel=1e-9, abs=1e-12), mode
+        assert scripted[f"{mode} γ=0.9"] != pytest.approx(ep["return"]), mode  # the discount is applied
+    assert scripted["final drape score"] == pytest.approx(ep["drape_score"])
+    with pytest.raises(ValueError, match="--modes"):
+        reward_audit.audit(["--modes", "final"])
+    with pytest.raises(ValueError, match="--gammas"):
+        reward_audit.audit(["--gammas", "0"])

@@ -208,6 +208,81 @@ def test_reward_scale_shapes_the_reward_not_the_drape_score():
         ClothDragEnv(reward_scale=0.0)
 
 
+def test_log_reward_pays_each_halving_of_the_distance_the_same():
+    env = small(reward_mode="log", progress_epsilon=1e-3)
+    _, info = env.reset(seed=4)
+    for a in [np.array([0.3, 0.5, 0.4], np.float32)] * 4:
+        _, r, *_, info = env.step(a)
+        d = info["drape_distance"]
+        assert r == info["reward_drape"] + info["reward_tear"]
+        assert info["reward_drape"] == pytest.approx(np.log(0.05 / (d + 1e-3)), rel=1e-12)
+        assert info["drape_score"] == pytest.approx(np.exp(-d / 0.05), rel=1e-12)
+    terms = task.reward_terms(np.array([0.039, 0.019, 0.009]), np.zeros(3), env.unwrapped.cfg)
+    np.testing.assert_allclose(np.diff(terms["reward_drape"]), np.log(2.0), rtol=1e-12)
+
+
+@pytest.mark.parametrize("mode", ["progress", "log_progress"])
+def test_progress_rewards_add_up_to_the_change_of_the_final_state(mode):
+    """Potential-based: the drape terms of an episode telescope, so only where it ends counts."""
+    env = small(reward_mode=mode, reward_scale=0.02, progress_epsilon=2e-3, max_episode_steps=12)
+    _, info = env.reset(seed=5)
+    d = [info["drape_distance"]]
+    assert info["reward_drape"] == 0.0  # nothing has changed at reset
+    total = 0.0
+    for t in range(12):
+        _, r, term, trunc, info = env.step(np.array([0.4, 0.6, 0.2 - 0.05 * t], np.float32))
+        assert r == info["reward_drape"] + info["reward_tear"]
+        total += info["reward_drape"]
+        d.append(info["drape_distance"])
+        if mode == "progress":  # per step too: potential after minus potential before
+            assert info["reward_drape"] == pytest.approx(np.exp(-d[-1] / 0.02) - np.exp(-d[-2] / 0.02), abs=1e-12)
+        assert info["drape_score"] == pytest.approx(np.exp(-d[-1] / 0.05), rel=1e-12)  # metric unchanged
+    assert trunc and abs(d[-1] - d[0]) > 1e-3
+    expect = (np.exp(-d[-1] / 0.02) - np.exp(-d[0] / 0.02) if mode == "progress"
+              else np.log((d[0] + 2e-3) / (d[-1] + 2e-3)))
+    assert total == pytest.approx(expect, rel=1e-9, abs=1e-12)
+    with pytest.raises(ValueError, match="reward_mode"):
+        ClothDragEnv(reward_mode="final")
+    with pytest.raises(ValueError, match="progress_epsilon"):
+        ClothDragEnv(reward_mode="log_progress", progress_epsilon=0.0)
+
+
+def test_horizon_terminates_and_observe_time_appends_the_elapsed_fraction():
+    env = small(horizon=4, observe_time=True, reward_mode="progress")
+    plain = small()
+    assert env.observation_space.shape[0] == plain.observation_space.shape[0] + 1
+    obs, _ = env.reset(seed=1)
+    obs0, _ = plain.reset(seed=1)
+    assert obs[-1] == 0.0 and np.array_equal(obs[:-1], obs0)  # same cloth, time appended
+    a = np.array([0.1, 0.2, 0.0], np.float32)
+    for t in range(1, 5):
+        obs, r, term, trunc, info = env.step(a)
+        obs0, r0, *_ = plain.step(a)
+        assert obs[-1] == pytest.approx(t / 4) and env.observation_space.contains(obs)
+        assert np.array_equal(obs[:-1], obs0)
+        assert term == (t == 4) and not trunc  # a termination: nothing to bootstrap past the end
+    blind = small(horizon=3)  # the same termination, without the time entry
+    obs, _ = blind.reset(seed=1)
+    assert blind.observation_space == plain.observation_space
+    assert [blind.step(a)[2] for _ in range(3)] == [False, False, True]
+    with pytest.raises(ValueError, match="horizon"):
+        ClothDragEnv(horizon=0)
+    with pytest.raises(ValueError, match="observe_time=True needs a horizon"):
+        ClothDragEnv(observe_time=True)
+
+
+def test_progress_reward_survives_get_and_set_state():
+    env = small(reward_mode="log_progress")
+    env.reset(seed=2)
+    a = np.array([0.2, 0.5, 0.1], np.float32)
+    for _ in range(3):
+        env.step(a)
+    saved = env.unwrapped.get_state()
+    first = [env.step(a)[1] for _ in range(3)]
+    env.unwrapped.set_state(saved)
+    assert [env.step(a)[1] for _ in range(3)] == first
+
+
 def test_bad_actions_and_arguments_raise():
     env = small()
     env.reset(seed=0)

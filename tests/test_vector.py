@@ -51,9 +51,11 @@ def test_make_vec_vector_entry_point_returns_native_env():
 
 # KW is deliberately tear-prone (that is what makes terminations happen), target included.
 @pytest.mark.filterwarnings("ignore:ClothDrag.*tore in the scripted reference")
-def test_same_as_sync_vector_env_across_autoresets_terminations_and_instability():
+@pytest.mark.parametrize("extra", [{}, dict(reward_mode="log_progress", horizon=5, observe_time=True)],
+                         ids=["default", "progress_horizon"])  # progress: needs the previous step
+def test_same_as_sync_vector_env_across_autoresets_terminations_and_instability(extra):
     n, steps = 4, 7
-    native, sync = pair(n, steps)
+    native, sync = pair(n, steps, **extra)
     o1, i1 = native.reset(seed=11)
     o2, i2 = sync.reset(seed=11)
     np.testing.assert_allclose(o1, o2, rtol=0, atol=TOL)

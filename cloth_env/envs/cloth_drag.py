@@ -7,6 +7,7 @@ import gymnasium as gym
 from gymnasium import spaces
 
 from ..sim import Control
+from ..sim import _validate as check
 from ..sim.state import ClothState
 from . import task
 from .task import TaskConfig
@@ -48,6 +49,7 @@ class ClothDragEnv(gym.Env):
     |-------------------------|---------------|----------------------------|------------------|
     | ``observe_velocities``  | rows·cols·3   | particle velocities (m/s)  | ±50 m/s          |
     | ``observe_sphere``      | 3             | sphere centre (m)          | centre ± 1 mm    |
+    | ``observe_time``        | 1             | elapsed fraction t / ``horizon`` | [0, 1]     |
 
     ## Rewards
     The *target drape* ``x*`` is the cloth configuration that the scripted controller
@@ -56,15 +58,23 @@ class ClothDragEnv(gym.Env):
     ``reference_steps`` = 150 steps. It is computed by the simulator once per configuration
     (memoised), so it is reachable without tearing. With ``D = mean_p |x_p - x*_p|`` (m):
 
-    | term (``info`` key) | value                                  | range          |
-    |---------------------|----------------------------------------|----------------|
-    | ``reward_drape``    | ``exp(-D / reward_scale)``, scale 0.05 m | (0, 1]        |
-    | ``reward_tear``     | ``-tear_penalty × springs torn this step`` (1 per spring) | ≤ 0 |
+    | term (``info`` key) | value                                                      | range |
+    |---------------------|------------------------------------------------------------|-------|
+    | ``reward_drape``    | ``reward_mode="score"`` (default): ``exp(-D / s)``          | (0, 1] |
+    |                     | ``"log"``: ``log(s / (D + ε))``                              | real  |
+    |                     | ``"progress"``: ``exp(-D / s) - exp(-D_prev / s)``           | (-1, 1) |
+    |                     | ``"log_progress"``: ``log((D_prev + ε) / (D + ε))``          | real  |
+    | ``reward_tear``     | ``-tear_penalty × springs torn this step`` (1 per spring)   | ≤ 0   |
 
-    ``reward = reward_drape + reward_tear`` exactly. ``reward_scale`` defaults to ``drape_scale``
-    (0.05 m), so the drape term equals ``info["drape_score"]``; a smaller ``reward_scale`` is
-    reward shaping that pays more for the last millimetres and leaves the metric unchanged. The hanging start scores ≈ 0.01 per step, the
-    scripted drape ≈ 1. ``info`` also holds: ``drape_distance`` D (m), ``drape_score``,
+    ``reward = reward_drape + reward_tear`` exactly; ``s = reward_scale`` (default ``drape_scale``
+    = 0.05 m), ``ε = progress_epsilon`` (1 mm), ``D_prev`` is D before the step (the progress
+    terms are 0 at reset). With the defaults the drape term equals ``info["drape_score"]``, and
+    the return sums it over the episode, which also pays for a sloppy drape reached early. The
+    ``log`` mode pays each halving of D the same, so the last millimetres weigh as much as the
+    first decimetres. The two progress modes are potential-based shaping: an episode's drape
+    terms add up to the change of the potential from the start to the final state.
+    ``reward_scale`` and ``reward_mode`` are shaping only: the drape score (the metric) is
+    unchanged. The hanging start scores ≈ 0.01, the scripted drape ≈ 0.94. ``info`` also holds: ``drape_distance`` D (m), ``drape_score``,
     ``coverage`` (fraction of the sphere's upper 60° cap with cloth within 0.75 grid spacings of
     its surface), ``max_strain`` (largest spring strain), ``torn`` (springs torn this step),
     ``torn_total``, ``destroyed``, ``is_success`` (D ≤ ``success_distance`` = 0.03 m and not
@@ -84,7 +94,14 @@ class ClothDragEnv(gym.Env):
       torn, or every spring at the handle torn so the agent no longer holds it); the simulation
       became non-finite (``info["instability"] = True``; the last finite observation and a finite
       reward are returned); success, only if ``terminate_on_success=True`` (default False: the
-      agent is paid for holding the drape until truncation).
+      agent is paid for holding the drape until truncation); the step count reaching
+      ``horizon``, if given (default None). With it the episode has a fixed length and its end
+      is a termination rather than a time-limit truncation, so a learner does not bootstrap past
+      it: with a progress reward the (undiscounted) return is then the final state's potential
+      minus the start's. ``observe_time=True`` lets the agent see the time left, which makes
+      the fixed horizon Markov (Pardo et al., "Time Limits in Reinforcement Learning", 2018);
+      without it the end is only approximately Markov, which suits a policy that should reach
+      the drape and hold it whatever the time.
     * Truncation: ``max_episode_steps`` = 150 (7.5 s) through the registration's ``TimeLimit``.
 
     ## Arguments
@@ -94,20 +111,22 @@ class ClothDragEnv(gym.Env):
     ``sphere_radius``, ``friction``, tearing ``max_force``, ``drag``, ``wind``/``gust_std``/
     ``gust_tau``, ``dt``, ``substeps``, ``integrator``, ``max_handle_speed``, workspace, start
     noise, reward weights), plus ``observe_velocities``, ``observe_sphere``,
-    ``terminate_on_success``, ``render_size`` (W, H pixels) and ``target`` (an (N, 3) array that
+    ``terminate_on_success``, ``horizon``, ``observe_time``, ``render_size`` (W, H pixels) and ``target`` (an (N, 3) array that
     replaces the scripted target drape). ``max_force`` is per spring: a coarser grid has longer
     springs that carry more force at the same cloth tension, so scale it with the grid spacing
     (e.g. 4.5 N for 6 × 6); the env warns when its start or target drape is already torn.
     Subprocess workers started with ``spawn`` need the id ``"cloth_env:ClothDrag-v0"``.
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version. Later additions keep the defaults bit for bit: ``reward_scale``,
+      ``reward_mode``/``progress_epsilon`` (reward shaping), ``horizon``/``observe_time``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
 
     def __init__(self, render_mode: str | None = None, *, observe_velocities: bool = False,
                  observe_sphere: bool = False, terminate_on_success: bool = False,
+                 horizon: int | None = None, observe_time: bool = False,
                  render_size: tuple[int, int] = (480, 360), target=None, **kwargs) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
@@ -118,6 +137,10 @@ class ClothDragEnv(gym.Env):
         self.observe_velocities = bool(observe_velocities)
         self.observe_sphere = bool(observe_sphere)
         self.terminate_on_success = bool(terminate_on_success)
+        self.horizon = None if horizon is None else check.integer("horizon", horizon, 1, 1_000_000)
+        self.observe_time = bool(observe_time)
+        if self.observe_time and self.horizon is None:
+            raise ValueError("observe_time=True needs a horizon (episode length in steps, e.g. horizon=150)")
         size = tuple(int(v) for v in np.asarray(render_size).reshape(-1))
         if len(size) != 2 or min(size) < 16 or max(size) > 4096:
             raise ValueError(f"render_size must be (width, height) in [16, 4096] pixels, got {render_size!r}")
@@ -136,7 +159,8 @@ class ClothDragEnv(gym.Env):
         self._sphere = np.asarray(cfg.sphere_center)
 
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
-        low, high = task.observation_bounds(cfg, self.observe_velocities, self.observe_sphere)
+        low, high = task.observation_bounds(cfg, self.observe_velocities, self.observe_sphere,
+                                            self.observe_time)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self._obs_low, self._obs_high = low.astype(np.float64), high.astype(np.float64)
 
@@ -188,9 +212,10 @@ class ClothDragEnv(gym.Env):
             return self._unstable()
         torn = int(info.torn[0])
         self._torn_total += torn
-        metrics = self._last_metrics = self._metrics(torn)
+        metrics = self._last_metrics = self._metrics(torn, self._last_metrics["drape_distance"])
         obs = self._last_obs = self._observe()
-        terminated = bool(metrics["destroyed"]) or (self.terminate_on_success and bool(metrics["is_success"]))
+        terminated = (bool(metrics["destroyed"]) or (self.terminate_on_success and bool(metrics["is_success"]))
+                      or (self.horizon is not None and self._steps >= self.horizon))
         if self.render_mode == "human":
             self.render()
         return obs, float(metrics["reward"]), terminated, False, self._info(metrics, torn, False)
@@ -244,17 +269,19 @@ class ClothDragEnv(gym.Env):
     def _observe(self) -> np.ndarray:
         return task.observation(self.state.x, self.state.v if self.observe_velocities else None,
                                 self._sphere if self.observe_sphere else None,
-                                self._obs_low, self._obs_high)
+                                self._obs_low, self._obs_high,
+                                self._steps / self.horizon if self.observe_time else None)
 
     def _unstable(self):
         """Non-finite state: end with the last finite observation and metrics, reward 0."""
         metrics = {**self._last_metrics, "reward_drape": 0.0, "reward_tear": 0.0, "is_success": False}
         return self._last_obs, 0.0, True, False, self._info(metrics, 0, True)
 
-    def _metrics(self, torn: int) -> dict:
+    def _metrics(self, torn: int, prev_distance: float | None = None) -> dict:
         m = self.model
         out = task.evaluate(self.state.x, self.state.alive, torn, self._torn_total, self.cfg,
-                            self.target, m.springs, m.rest_length, self._handle_mask, self._directions)
+                            self.target, m.springs, m.rest_length, self._handle_mask, self._directions,
+                            prev_distance)
         return {k: np.asarray(v).item() for k, v in out.items()}
 
     def _info(self, metrics: dict, torn: int, instability: bool) -> dict:

@@ -38,6 +38,7 @@ OFFSET_STEPS = 5  # control steps that move the handle to its randomised start o
 CAP_DIRECTIONS = 64  # sample directions on the sphere's upper cap for coverage
 OBS_MARGIN = 1.0  # m beyond the workspace in the observation bounds (> cloth diagonal)
 MAX_OBS_SPEED = 50.0  # m/s, bound (and clip) of the optional velocity observation
+REWARD_MODES = ("score", "log", "progress", "log_progress")
 
 
 @dataclass(frozen=True)
@@ -70,6 +71,8 @@ class TaskConfig:
     start_velocity_noise: float = 0.02  # free-particle velocity noise σ (m/s)
     drape_scale: float = 0.05  # m, drape score = exp(-mean distance / drape_scale)
     reward_scale: float | None = None  # m, drape reward = exp(-mean distance / reward_scale); None = drape_scale
+    reward_mode: str = "score"  # "score" | "log" | "progress" | "log_progress", see reward_terms
+    progress_epsilon: float = 1e-3  # m, distance floor of the log rewards
     success_distance: float = 0.03  # m, success when mean distance ≤ this and not destroyed
     tear_penalty: float = 1.0  # reward per torn spring
     destroy_fraction: float = 0.05  # destroyed when more than this fraction of springs is torn
@@ -109,6 +112,9 @@ class TaskConfig:
             raise ValueError(f"the handle start {start} ± start_offset must lie inside the workspace")
         if self.reward_scale is not None:
             set_("reward_scale", check.positive("reward_scale", self.reward_scale))
+        if self.reward_mode not in REWARD_MODES:
+            raise ValueError(f"reward_mode must be one of {list(REWARD_MODES)}, got {self.reward_mode!r}")
+        set_("progress_epsilon", check.positive("progress_epsilon", self.progress_epsilon))
         if self.max_force is not None:
             set_("max_force", check.positive("max_force", self.max_force, allow_inf=True))
         if self.drag is not None:
@@ -367,33 +373,61 @@ def is_destroyed(torn_total: np.ndarray, alive: np.ndarray, handle_mask: np.ndar
     return (np.asarray(torn_total) > cfg.destroy_fraction * n) | detached
 
 
-def reward_terms(distance: np.ndarray, torn_step: np.ndarray, cfg: TaskConfig) -> dict[str, np.ndarray]:
+def reward_terms(distance: np.ndarray, torn_step: np.ndarray, cfg: TaskConfig,
+                 prev_distance: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Per-step reward terms; the reward is their sum (exactly, in float64).
 
-    The drape term is the drape score, or with ``reward_scale`` set the same exponential with a
-    sharper (or softer) length scale: the score stays the task's metric, the reward is shaping."""
+    ``reward_mode`` sets the drape term, from the mean distance D before (``prev_distance``) and
+    after the step, with ``s = reward_scale`` (default ``drape_scale``):
+
+    * ``score``: ``exp(-D/s)``, the drape score itself when ``s = drape_scale``. The return sums
+      the score over the episode, so it also pays for reaching a sloppy drape early.
+    * ``log``: ``log(s / (D + eps))``, ``eps = progress_epsilon``: dense like ``score``, but each
+      halving of D pays the same, so the last millimetres weigh as much as the first decimetres.
+    * ``progress``: ``exp(-D/s) - exp(-D_prev/s)``, potential-based (Ng et al. 1999): an episode's
+      drape terms add up to the final score minus the start score. A learner that bootstraps
+      the value at truncation (SB3, RLlib) sees an endless task, in which this is the ``score``
+      reward scaled by ``(1 - gamma)``.
+    * ``log_progress``: ``log((D_prev + eps) / (D + eps))``: the same telescoping sum in log
+      distance.
+
+    Without ``prev_distance`` (at reset), or where it is NaN, the progress terms are 0. The drape score stays the
+    task's metric whatever the reward."""
+    d = np.asarray(distance, dtype=np.float64)
+    d0 = d if prev_distance is None else np.asarray(prev_distance, dtype=np.float64)
+    d0 = np.where(np.isnan(d0), d, d0)
     scale = cfg.drape_scale if cfg.reward_scale is None else cfg.reward_scale
-    return {"reward_drape": np.exp(-np.asarray(distance, dtype=np.float64) / scale),
-            "reward_tear": -cfg.tear_penalty * np.asarray(torn_step, dtype=np.float64)}
+    if cfg.reward_mode == "score":
+        drape = np.exp(-d / scale)
+    elif cfg.reward_mode == "log":
+        drape = np.log(scale / (d + cfg.progress_epsilon))
+    elif cfg.reward_mode == "progress":
+        drape = np.exp(-d / scale) - np.exp(-d0 / scale)
+    else:
+        drape = np.log((d0 + cfg.progress_epsilon) / (d + cfg.progress_epsilon))
+    return {"reward_drape": drape, "reward_tear": -cfg.tear_penalty * np.asarray(torn_step, dtype=np.float64)}
 
 
 def observation(x: np.ndarray, v: np.ndarray | None, sphere: np.ndarray | None,
-                low: np.ndarray, high: np.ndarray) -> np.ndarray:
+                low: np.ndarray, high: np.ndarray, time: np.ndarray | None = None) -> np.ndarray:
     """Flattened float32 observation: positions (row-major particles, xyz), then optionally
-    velocities and the sphere centre; clipped to the space bounds."""
+    velocities, the sphere centre and the elapsed fraction of the episode ``time`` (shape
+    ``x.shape[:-2]``); clipped to the space bounds."""
     lead = x.shape[:-2]
     parts = [x.reshape(*lead, -1)]
     if v is not None:
         parts.append(v.reshape(*lead, -1))
     if sphere is not None:
         parts.append(np.broadcast_to(sphere, (*lead, 3)))
+    if time is not None:
+        parts.append(np.asarray(time, dtype=np.float64).reshape(*lead, 1))
     o = np.concatenate(parts, axis=-1) if len(parts) > 1 else parts[0]
     return np.clip(o, low, high).astype(np.float32)
 
 
-def observation_bounds(cfg: TaskConfig, with_velocity: bool, with_sphere: bool):
+def observation_bounds(cfg: TaskConfig, with_velocity: bool, with_sphere: bool, with_time: bool = False):
     """(low, high) float32: workspace ± OBS_MARGIN for positions (z ≥ -0.01: the ground),
-    ±MAX_OBS_SPEED for velocities; the sphere centre is constant."""
+    ±MAX_OBS_SPEED for velocities; the sphere centre is constant; time in [0, 1]."""
     n = cfg.n_particles
     lo = np.asarray(cfg.workspace_low) - OBS_MARGIN
     hi = np.asarray(cfg.workspace_high) + OBS_MARGIN
@@ -406,16 +440,21 @@ def observation_bounds(cfg: TaskConfig, with_velocity: bool, with_sphere: bool):
         c = np.asarray(cfg.sphere_center)
         low.append(c - 1e-3)
         high.append(c + 1e-3)
+    if with_time:
+        low.append(np.zeros(1))
+        high.append(np.ones(1))
     return (np.concatenate(low).astype(np.float32), np.concatenate(high).astype(np.float32))
 
 
 def evaluate(x: np.ndarray, alive: np.ndarray, torn_step: np.ndarray, torn_total: np.ndarray,
              cfg: TaskConfig, reference: np.ndarray, springs: np.ndarray, rest: np.ndarray,
-             handle_mask: np.ndarray, directions: np.ndarray) -> dict[str, np.ndarray]:
-    """All per-step task quantities: metrics, reward terms, reward, success, destroyed."""
+             handle_mask: np.ndarray, directions: np.ndarray,
+             prev_distance: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """All per-step task quantities: metrics, reward terms, reward, success, destroyed.
+    ``prev_distance``: the drape distance before the step (progress rewards), None at reset."""
     dist = mean_distance(x, reference)
     score = drape_score(dist, cfg)
-    terms = reward_terms(dist, torn_step, cfg)
+    terms = reward_terms(dist, torn_step, cfg, prev_distance)
     destroyed = is_destroyed(torn_total, alive, handle_mask, cfg)
     out = {
         "drape_distance": dist,

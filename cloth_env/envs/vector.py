@@ -45,7 +45,8 @@ class ClothDragVectorEnv(VectorEnv):
         num_envs: number of sub-envs (cloths), >= 1.
         render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (of sub-env 0).
         max_episode_steps: truncation length; ``None`` takes the registration's (150).
-        observe_velocities, observe_sphere, terminate_on_success, render_size, target, **kwargs:
+        observe_velocities, observe_sphere, terminate_on_success, horizon, observe_time, render_size,
+        target, **kwargs:
             as :class:`~cloth_env.envs.cloth_drag.ClothDragEnv` (every field of
             :class:`~cloth_env.envs.task.TaskConfig`), the same for every sub-env.
     """
@@ -53,6 +54,7 @@ class ClothDragVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, *,
                  max_episode_steps: int | None = None, observe_velocities: bool = False,
                  observe_sphere: bool = False, terminate_on_success: bool = False,
+                 horizon: int | None = None, observe_time: bool = False,
                  render_size: tuple[int, int] = (480, 360), target=None, **kwargs) -> None:
         self.num_envs = b = check.integer("num_envs", num_envs, 1, 65_536)
         if max_episode_steps is None:
@@ -65,6 +67,7 @@ class ClothDragVectorEnv(VectorEnv):
         self._twin = twin = ClothDragEnv(render_mode, observe_velocities=observe_velocities,
                                          observe_sphere=observe_sphere,
                                          terminate_on_success=terminate_on_success,
+                                         horizon=horizon, observe_time=observe_time,
                                          render_size=render_size, target=target, **kwargs)
         self.cfg, self.scene, self.model, self.target = twin.cfg, twin.scene, twin.model, twin.target
         self.render_mode = render_mode
@@ -80,6 +83,7 @@ class ClothDragVectorEnv(VectorEnv):
         self._handle_mask, self._directions = twin._handle_mask, twin._directions
         self._sphere = twin._sphere if twin.observe_sphere else None
         self._velocities = twin.observe_velocities
+        self.horizon, self._time = twin.horizon, twin.observe_time
 
         self.state = self.solver.make_state()
         settled = task.settled_state(self.cfg)
@@ -170,7 +174,8 @@ class ClothDragVectorEnv(VectorEnv):
 
         unstable = ~finite
         live = stepping & finite
-        metrics = self._evaluate(torn)
+        prev = np.where(resetting, np.nan, self._metrics["drape_distance"])  # NaN: reset rows start afresh
+        metrics = self._evaluate(torn, prev)
         obs = self._observe()
         for k, v in metrics.items():  # unstable rows keep their last finite metrics and obs
             v[unstable] = self._metrics[k][unstable]
@@ -184,6 +189,8 @@ class ClothDragVectorEnv(VectorEnv):
         terminated = live & metrics["destroyed"]
         if self._twin.terminate_on_success:
             terminated |= live & metrics["is_success"]
+        if self.horizon is not None:
+            terminated |= live & (self._steps >= self.horizon)
         terminated |= unstable
         truncated = np.zeros(b, dtype=bool)
         if self.max_episode_steps is not None:
@@ -271,12 +278,13 @@ class ClothDragVectorEnv(VectorEnv):
     def _observe(self) -> np.ndarray:
         st = self.state
         return task.observation(st.x, st.v if self._velocities else None, self._sphere,
-                                self._obs_low, self._obs_high)
+                                self._obs_low, self._obs_high,
+                                self._steps / self.horizon if self._time else None)
 
-    def _evaluate(self, torn: np.ndarray) -> dict[str, np.ndarray]:
+    def _evaluate(self, torn: np.ndarray, prev_distance: np.ndarray | None = None) -> dict[str, np.ndarray]:
         m = self.model
         out = task.evaluate(self.state.x, self.state.alive, torn, self._torn_total, self.cfg, self.target,
-                            m.springs, m.rest_length, self._handle_mask, self._directions)
+                            m.springs, m.rest_length, self._handle_mask, self._directions, prev_distance)
         return {k: np.array(v) for k, v in out.items()}
 
     def _info(self, metrics: dict, torn: np.ndarray, instability: np.ndarray, rows: np.ndarray) -> dict:
