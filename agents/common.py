@@ -205,6 +205,19 @@ def _dummy(factories):
     return DummyVecEnv(factories)
 
 
+def env_spec(env_id: str) -> gym.envs.registration.EnvSpec:
+    """The registered spec of ``env_id`` ("pkg:Env-v0" imports pkg first, as gym.make does)."""
+    module, _, name = env_id.rpartition(":")
+    try:
+        if module:
+            import importlib
+
+            importlib.import_module(module)
+        return gym.spec(name)
+    except (ImportError, gym.error.Error) as e:
+        raise ValueError(f"--env {env_id!r} is not a registered Gymnasium env id: {e}") from None
+
+
 def _native(factories):
     """All cloths in one batched simulation (cloth_env.envs.sb3_vec), episode stats by VecMonitor."""
     from stable_baselines3.common.vec_env import VecMonitor
@@ -212,8 +225,8 @@ def _native(factories):
     from cloth_env.envs.sb3_vec import ClothDragSB3VecEnv
 
     f = factories[0]
-    spec = gym.spec(f.env_id)
-    if spec.vector_entry_point != "cloth_env.envs.vector:ClothDragVectorEnv":
+    spec = env_spec(f.env_id)
+    if spec.vector_entry_point != NATIVE_ENTRY_POINT:
         raise ValueError(f"vec='native' needs a ClothDrag env id, got {f.env_id!r}")
     kwargs = {"max_episode_steps": spec.max_episode_steps, **spec.kwargs, **f.env_kwargs}
     venv = ClothDragSB3VecEnv(len(factories), **kwargs)
@@ -222,6 +235,18 @@ def _native(factories):
 
 # name → builder(list of EnvFactory) → VecEnv. A new backend (e.g. "native") is one more entry.
 VEC_BACKENDS: dict[str, Callable] = {"subproc": _subproc, "dummy": _dummy, "native": _native}
+NATIVE_ENTRY_POINT = "cloth_env.envs.vector:ClothDragVectorEnv"
+
+
+def resolve_vec(env_id: str, vec: str) -> str:
+    """``"auto"`` → ``"native"`` for env ids registered with cloth-env's batch env, else ``"subproc"``."""
+    if vec != "auto":
+        return vec
+    try:
+        native = env_spec(env_id).vector_entry_point == NATIVE_ENTRY_POINT
+    except ValueError:  # not registered: make_env reports it when it builds the envs
+        native = False
+    return "native" if native else "subproc"
 
 
 def make_vec_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any] | None = None, *,

@@ -8,7 +8,7 @@ With several runs (e.g. 3 training seeds) a last row gives mean ± std over the 
 Examples::
 
     python -m agents.evaluate runs/quickstart
-    python -m agents.evaluate runs/ppo_s0 runs/ppo_s1 runs/ppo_s2 --episodes 20 --markdown docs/ppo_results.md
+    python -m agents.evaluate runs/ppo_n0 runs/ppo_n1 runs/ppo_n2 --episodes 20 --markdown docs/ppo_results.md
 """
 
 from __future__ import annotations

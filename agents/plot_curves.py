@@ -6,8 +6,8 @@ the evaluation timesteps they share. Horizontal lines for baselines can be read 
 
 Examples::
 
-    python -m agents.plot_curves runs/ppo_s0 runs/ppo_s1 runs/ppo_s2 --out docs/learning_curve.png
-    python -m agents.plot_curves runs/ppo_s* --metric return --baselines-json docs/ppo_results.json
+    python -m agents.plot_curves runs/ppo_n0 runs/ppo_n1 runs/ppo_n2 --out docs/learning_curve.png
+    python -m agents.plot_curves runs/ppo_n* --metric return --baselines-json docs/ppo_results.json
 """
 
 from __future__ import annotations

@@ -29,6 +29,7 @@ import pickle
 import platform
 import sys
 import time
+import warnings
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -56,8 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--params", nargs="+", default=None, metavar="KW",
                    help="override hyperparameter entries, key=value (e.g. n_steps=256 learning_rate=lin_1e-3)")
     p.add_argument("--conf", default=str(common.DEFAULT_HYPERPARAMS), help="hyperparameter yml")
-    p.add_argument("--vec", choices=sorted(common.VEC_BACKENDS), default="subproc",
-                   help="vector-env backend of the training envs")
+    p.add_argument("--vec", choices=["auto", *sorted(common.VEC_BACKENDS)], default="auto",
+                   help="vector-env backend of the training envs (auto: native for ClothDrag ids, else subproc)")
     p.add_argument("--log-dir", default="runs", help="parent directory of the run directories")
     p.add_argument("--run-name", default=None, help="run directory name (default: <env>_s<seed>_<time>)")
     p.add_argument("--resume", default=None, metavar="PATH",
@@ -194,6 +195,17 @@ def _setup_run(args) -> tuple[Path, dict[str, Any], Path | None, Path | None]:
     return run, settings, resume_model, resume_stats
 
 
+def _warn_single_thread() -> None:
+    # agents/__init__ defaults Numba to 1 thread, right for one env per process; the native batch env
+    # is one process and spreads its cloths over Numba's threads.
+    import numba
+
+    cores = os.cpu_count() or 1
+    if numba.get_num_threads() < cores:
+        warnings.warn(f"--vec native runs on {numba.get_num_threads()} Numba thread(s) of {cores} cores; "
+                      f"set NUMBA_NUM_THREADS={cores} (before Python starts) to use them all", stacklevel=3)
+
+
 def train(argv: list[str] | None = None) -> Path:
     """Run the script; returns the run directory."""
     args = build_parser().parse_args(argv)
@@ -217,9 +229,12 @@ def train(argv: list[str] | None = None) -> Path:
     script, ppo_kwargs = common.split_hyperparams(entry)
     n_envs, total = script["n_envs"], script["n_timesteps"]
     _positive("n_envs", n_envs)
+    args.vec = common.resolve_vec(env_id, args.vec)
     run.mkdir(parents=True, exist_ok=True)
 
     venv = common.make_vec_env(env_id, n_envs, env_kwargs, vec=args.vec, monitor_dir=run / "monitor")
+    if args.vec == "native":
+        _warn_single_thread()
     # Same wrapper stack as the training env (native: VecMonitor outside the batch env), so
     # EvalCallback can copy the VecNormalize statistics layer by layer.
     eval_env = common.make_vec_env(env_id, 1, env_kwargs, vec="native" if args.vec == "native" else "dummy")

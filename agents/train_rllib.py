@@ -126,23 +126,10 @@ def load_entry(env_id: str, path: str | os.PathLike, params: list[str] | None) -
     return entry
 
 
-def env_spec(env_id: str) -> gym.envs.registration.EnvSpec:
-    """The registered spec of ``env_id`` ("pkg:Env-v0" imports pkg first, as gym.make does)."""
-    module, _, name = env_id.rpartition(":")
-    try:
-        if module:
-            import importlib
-
-            importlib.import_module(module)
-        return gym.spec(name)
-    except (ImportError, gym.error.Error) as e:
-        raise ValueError(f"--env {env_id!r} is not a registered Gymnasium env id: {e}") from None
-
-
 def vectorize_mode(env_id: str, choice: str) -> str:
     if choice != "auto":
         return VECTORIZE[choice]
-    spec = env_spec(env_id)
+    spec = common.env_spec(env_id)
     return "vector_entry_point" if spec.vector_entry_point is not None else "sync"
 
 
@@ -273,7 +260,7 @@ def _setup_run(args) -> tuple[Path, dict[str, Any]]:
         settings["runners"].update(num_env_runners=args.num_env_runners, envs_per_runner=args.envs_per_runner)
         return run, settings
     env_id = _ray_env_id(args.env)
-    env_spec(env_id)  # unknown ids fail here, not inside a Ray actor
+    common.env_spec(env_id)  # unknown ids fail here, not inside a Ray actor
     entry = load_entry(env_id, args.conf, args.params)
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     run = Path(args.log_dir) / (args.run_name or f"rllib_{env_id.split(':')[-1]}_s{args.seed}_{stamp}")

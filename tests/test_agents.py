@@ -75,6 +75,18 @@ def test_parse_kwargs():
         common.parse_kwargs(["{rows: 6}"])
 
 
+def test_vec_auto_picks_the_native_batch_env_for_cloth_ids():
+    assert common.resolve_vec("ClothDrag-v0", "auto") == "native"
+    assert common.resolve_vec("cloth_env:ClothDrag-v0", "auto") == "native"
+    assert common.resolve_vec("Pendulum-v1", "auto") == "subproc"
+    assert common.resolve_vec("ClothDrag-v0", "dummy") == "dummy"
+    venv = common.make_vec_env("cloth_env:ClothDrag-v0", 2, TINY, vec="native")  # the prefixed id too
+    assert venv.num_envs == 2
+    venv.close()
+    with pytest.raises(ValueError, match="not a registered"):
+        common.env_spec("Nope-v9")
+
+
 def test_bad_flags_give_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="--n-envs"):
         train_ppo.train(["--env", "Pendulum-v1", "--n-envs", "0", "--log-dir", str(tmp_path)])
@@ -88,7 +100,7 @@ def test_bad_flags_give_clear_errors(tmp_path):
 def cloth_run(tmp_path_factory):
     """A tiny ClothDrag run: 2 subprocess envs, 256 steps, with evaluations and checkpoints."""
     log = tmp_path_factory.mktemp("runs")
-    run = train_ppo.train(["--env", "ClothDrag-v0", "--env-kwargs", json.dumps(TINY), "--n-envs", "2",
+    run = train_ppo.train(["--env", "ClothDrag-v0", "--env-kwargs", json.dumps(TINY), "--n-envs", "2", "--vec", "subproc",
                            "--total-timesteps", "256", "--params", "n_steps=64", "batch_size=64", "n_epochs=2",
                            "--eval-freq", "128", "--eval-episodes", "2", "--save-freq", "128",
                            "--log-dir", str(log), "--run-name", "tiny", "--no-progress-bar"])

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -85,13 +87,21 @@ def test_rgb_array_images_and_vec_monitor():
 
 
 def test_ppo_trains_through_train_ppo_vec_native(tmp_path):
+    import numba
+
     from agents import train_ppo
 
-    run = train_ppo.train(["--env", "ClothDrag-v0", "--env-kwargs", json.dumps({"rows": 6, "cols": 6}),
-                           "--vec", "native", "--n-envs", "4", "--total-timesteps", "128",
-                           "--params", "n_steps=32", "batch_size=64", "n_epochs=1", "--eval-freq", "64", "--eval-episodes", "1",
-                           "--save-freq", "0", "--log-dir", str(tmp_path), "--run-name", "native",
-                           "--no-progress-bar"])
+    argv = ["--env", "ClothDrag-v0", "--env-kwargs", json.dumps({"rows": 6, "cols": 6}),
+            "--vec", "native", "--n-envs", "4", "--total-timesteps", "128",
+            "--params", "n_steps=32", "batch_size=64", "n_epochs=1", "--eval-freq", "64", "--eval-episodes", "1",
+            "--save-freq", "0", "--log-dir", str(tmp_path), "--run-name", "native", "--no-progress-bar"]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run = train_ppo.train(argv)
+    # The native env spreads its cloths over Numba's threads: a 1-thread pool on a multi-core
+    # machine (agents/__init__'s default) is worth a warning.
+    thread_warnings = [w for w in caught if "NUMBA_NUM_THREADS" in str(w.message)]
+    assert len(thread_warnings) == (1 if numba.get_num_threads() < (os.cpu_count() or 1) else 0)
     stats = json.loads((run / "train_stats.json").read_text())
     assert stats["timesteps"] == 128 and stats["vec"] == "native"
     assert (run / "model.zip").is_file()

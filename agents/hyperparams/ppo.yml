@@ -17,15 +17,20 @@ Pendulum-v1:
   use_sde: True
   sde_sample_freq: 4
 
+# Tuned with the native batch env and the final-drape objective (README, "Training PPO"):
+#   NUMBA_NUM_THREADS=$(nproc) python -m agents.train_ppo --vec native \
+#     --env-kwargs max_handle_speed=0.5 reward_mode=log_progress horizon=150 observe_time=true
+# γ 0.999: with horizon=150 the return of log_progress is log(D_0 / D_final), paid for the final drape.
+# The earlier per-step-reward recipe (README's ppo_q runs) is --params n_envs=2 n_steps=512 gamma=0.98.
 ClothDrag-v0:
   normalize: "{'norm_obs': True, 'norm_reward': True}"
-  n_envs: 2
+  n_envs: 16
   policy: 'MlpPolicy'
   n_timesteps: !!float 1e6
-  n_steps: 512
+  n_steps: 256
   batch_size: 256
   gae_lambda: 0.95
-  gamma: 0.98
+  gamma: 0.999
   n_epochs: 10
   ent_coef: 0.0
   learning_rate: !!float 3e-4
