@@ -229,6 +229,8 @@ def train(argv: list[str] | None = None) -> Path:
     script, ppo_kwargs = common.split_hyperparams(entry)
     n_envs, total = script["n_envs"], script["n_timesteps"]
     _positive("n_envs", n_envs)
+    if resume_model is not None and args.vec == "auto":  # continue on the backend the run trained on
+        args.vec = common.read_run_args(run).get("vec", "auto")
     args.vec = common.resolve_vec(env_id, args.vec)
     run.mkdir(parents=True, exist_ok=True)
 

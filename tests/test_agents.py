@@ -156,6 +156,7 @@ def test_resume_continues_the_run_and_its_curve(cloth_run, tmp_path):
     with np.load(run / "evaluations.npz") as d:
         assert d["timesteps"].tolist() == [128, 256, 384]
     assert common.read_run_args(run)["resumed_from"].endswith("rl_model_256_steps.zip")
+    assert common.read_run_args(run)["vec"] == "subproc"  # --vec auto keeps the run's backend
 
 
 def test_init_from_fine_tunes_with_another_reward(cloth_run, tmp_path):
