@@ -114,6 +114,8 @@ BAD_TASK = {
     "dt": _positive(),
     "substeps": _count(1, 1_000_000, none_ok=True),
     "integrator": _choice("leapfrog"),
+    "substep_bound": _choice("eigen"),
+    "substep_safety": [("0.5", T), (True, T), (None, T), (0.0, V), (1.5, V), (NAN, V)],
     "max_handle_speed": _positive(),
     "workspace_low": _vec3() + [((-1.0, -1.0, -0.1), V), ((1.0, 1.0, 1.0), V)],  # below ground; not < high
     "workspace_high": _vec3() + [((0.3, 0.75, 0.9), V), ((-1.0, -1.0, 0.5), V)],  # excludes the handle; < low
@@ -421,6 +423,7 @@ BAD_SOLVER = {
     "integrator": _choice("leapfrog"),
     "batch": _count(1, none_ok=True),
     "safety": [("0.5", T), (True, T), (None, T), (0.0, V), (1.5, V), (NAN, V)],
+    "bound": _choice("eigen"),
     "allow_unstable": _flag(),
     "on_nonfinite": _choice("ignore"),
     "params": [("params", T), ({"mass_scale": 1.0}, T)],

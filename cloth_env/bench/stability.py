@@ -7,13 +7,15 @@ disabled. Each cell is *stable*, *unstable* (finite, but the kinetic energy grew
 initial energy plus the largest gravity work: nothing physical in this scene gets there) or
 *NaN* (non-finite). The plot overlays the theoretical
 explicit bound h = 2/ω_max (Gershgorin ω_max, undamped symplectic Euler / Verlet) and each
-explicit integrator's own bound from ``solver.INTEGRATORS[name].stability``.
+explicit integrator's own bound from ``solver.INTEGRATORS[name].stability``, and 2/ω_max for the
+spectral estimate of :mod:`cloth_env.sim.bounds` (the tighter bound ``bound="spectral"`` uses).
 
 Extreme cases (each with its pass criterion, see :data:`CASES`) run with the solver's default
 substeps — what a user gets.
 
     python -m cloth_env.bench.stability            # writes docs/stability.{png,md,csv}
     python -m cloth_env.bench.stability --quick
+    python -m cloth_env.bench.stability --cases-only --bound spectral --safety 0.9   # a faster margin
 """
 
 from __future__ import annotations
@@ -28,13 +30,16 @@ from pathlib import Path
 
 import numpy as np
 
-from cloth_env.bench._report import Run
+from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.sim.bounds import BOUNDS, model_bounds
 from cloth_env.sim import (INTEGRATORS, Control, Plane, Scene, Solver, Sphere, SpringFamily,
                            Tearing, build_grid_cloth, kinetic_energy, max_strain, spring_energy)
 
 STEPS_PER_CELL = 200
 YANK = 20.0  # m/s given to the right half in the yank case
 SUBSTEPS = 20  # per control step, so velocity Verlet's reuse of forces is exercised
+# Solver keywords of the extreme cases (main() sets them from --bound/--safety).
+CASE_SOLVER_KW: dict = {}
 
 
 def map_scene(k: float, rows: int = 8) -> Scene:
@@ -76,11 +81,13 @@ def stability_map(ks, hs, integrators, log=print):
             scene = map_scene(k)
             omega = scene.model.omega_max()
             c = scene.model.damping_rate_max() + scene.drag
+            omega_s = model_bounds(scene.model, scene.drag, "spectral")[0]
             for h in hs:
                 t0 = time.perf_counter()
                 r = classify(scene, name, h)
                 rows.append(dict(integrator=name, k=k, h=h, result=r, omega_max=omega,
-                                 bound_2_over_omega=2.0 / omega,
+                                 bound_2_over_omega=2.0 / omega, omega_spectral=omega_s,
+                                 bound_2_over_omega_spectral=2.0 / omega_s,
                                  own_bound=INTEGRATORS[name].stability(omega, c)))
                 log(f"  {name:15s} k={k:8.0e} h={h:8.1e} {r:9s} ({time.perf_counter() - t0:.2f} s)")
     return rows
@@ -107,7 +114,9 @@ def plot_map(rows, path: Path) -> None:
         ks = sorted({r["k"] for r in rs})
         bound = {r["k"]: r["bound_2_over_omega"] for r in rs}
         own = {r["k"]: r["own_bound"] for r in rs}
-        ax.plot(ks, [bound[k] for k in ks], "k-", lw=1, label="2/ω_max")
+        spec = {r["k"]: r["bound_2_over_omega_spectral"] for r in rs}
+        ax.plot(ks, [bound[k] for k in ks], "k-", lw=1, label="2/ω_max (Gershgorin)")
+        ax.plot(ks, [spec[k] for k in ks], "k:", lw=1, label="2/ω_max (spectral)")
         if INTEGRATORS[name].explicit:
             ax.plot(ks, [own[k] for k in ks], "b--", lw=1, label="own bound")
         ax.set_xscale("log")
@@ -130,7 +139,7 @@ def plot_map(rows, path: Path) -> None:
 
 # -- extreme cases ------------------------------------------------------------------------
 def _run(scene, integrator, controls, dt=0.05, state_fn=None):
-    kw = dict(substeps=40) if integrator == "xpbd" else {}
+    kw = dict(substeps=40) if integrator == "xpbd" else dict(CASE_SOLVER_KW)
     solver = Solver(scene, dt, integrator=integrator, on_nonfinite="flag", **kw)
     st = solver.make_state()
     if state_fn is not None:
@@ -276,7 +285,17 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="3 stiffnesses × 4 steps")
     ap.add_argument("--out", default="docs")
+    ap.add_argument("--cases-only", action="store_true", help="skip the map, run the extreme cases")
+    ap.add_argument("--bound", choices=BOUNDS, default="gershgorin",
+                    help="ω_max estimate the extreme cases' default substeps come from")
+    ap.add_argument("--safety", type=float, default=0.5,
+                    help="fraction of the stability bound used by the extreme cases, in (0, 1]")
+    ap.add_argument("--integrators", nargs="+", choices=list(INTEGRATORS), default=list(INTEGRATORS))
+    add_md_argument(ap)
     args = ap.parse_args(argv)
+    if not 0.0 < args.safety <= 1.0:
+        ap.error(f"--safety must be in (0, 1], got {args.safety}")
+    CASE_SOLVER_KW.update(bound=args.bound, safety=args.safety)
     run = Run("cloth_env.bench.stability", argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -285,8 +304,15 @@ def main(argv=None) -> None:
     else:
         ks = [1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7]
         hs = [1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 1 / 30]
-    names = list(INTEGRATORS)
+    names = list(args.integrators)
     threads = os.environ.get("NUMBA_NUM_THREADS", "default")
+    lines = _map_section(ks, hs, names, out, threads) if not args.cases_only else []
+    lines += _cases_section(names, args.bound, args.safety)
+    print("\n".join(lines))
+    run.write(Path(args.md) if args.md else out / "stability.md", "\n".join(lines))
+
+
+def _map_section(ks, hs, names, out: Path, threads: str) -> list[str]:
     rows = stability_map(ks, hs, names)
     with open(out / "stability.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -309,9 +335,14 @@ def main(argv=None) -> None:
                 cells.append(f"**{s}**" if INTEGRATORS[name].explicit and h > r["own_bound"] else s)
             lines.append(f"| {k:.0e} | " + " | ".join(cells) + " |")
         lines.append("")
+    return lines
 
-    lines += ["Extreme cases (default substeps; xpbd 40 substeps per 0.05 s):", "",
-              "| case | criterion | " + " | ".join(names) + " |", "|---" * (len(names) + 2) + "|"]
+
+def _cases_section(names, bound: str, safety: float) -> list[str]:
+    setting = ("default substeps" if (bound, safety) == ("gershgorin", 0.5)
+               else f"substeps from the {bound} bound at safety {safety}")
+    lines = [f"Extreme cases ({setting}; xpbd 40 substeps per 0.05 s):", "",
+             "| case | criterion | " + " | ".join(names) + " |", "|---" * (len(names) + 2) + "|"]
     for case, fn in CASES.items():
         cells = []
         for name in names:
@@ -322,8 +353,7 @@ def main(argv=None) -> None:
         crit = fn.__doc__.split("Pass:")[1].strip().replace("\n", " ")
         crit = " ".join(crit.split())
         lines.append(f"| {case} | {crit} | " + " | ".join(cells) + " |")
-    print("\n".join(lines))
-    run.write(out / "stability.md", "\n".join(lines))
+    return lines
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ import numpy as np
 from ..sim import (INTEGRATORS, Control, Plane, Scene, Solver, Sphere, SpringFamily, Tearing,
                    Wind, build_grid_cloth)
 from ..sim import _validate as check
+from ..sim.bounds import BOUNDS
 from ..sim.state import ClothState
 
 SETTLE_STEPS = 20  # control steps from the flat rest shape to the sagged start shape (1 s)
@@ -70,6 +71,8 @@ class TaskConfig:
     dt: float = 0.05
     substeps: int | None = None
     integrator: str = "semi_implicit"
+    substep_bound: str = "gershgorin"  # ω_max estimate for substeps=None: "gershgorin" | "spectral"
+    substep_safety: float = 0.5  # fraction of the integrator's stability bound used, in (0, 1]
     max_handle_speed: float = 2.0
     workspace_low: tuple = (-0.25, -0.25, 0.02)
     workspace_high: tuple = (0.75, 0.75, 0.9)
@@ -129,6 +132,8 @@ class TaskConfig:
         set_("wind", None if wind is None else tuple(float(a) for a in wind))
         set_("substeps", check.integer("substeps", self.substeps, 1, 1_000_000, none=True))
         check.choice("integrator", self.integrator, sorted(INTEGRATORS))
+        check.choice("substep_bound", self.substep_bound, BOUNDS)
+        set_("substep_safety", check.in_range("substep_safety", self.substep_safety, 1e-6, 1.0))
         set_("ground_friction", check.non_negative("ground_friction", self.ground_friction,
                                                    allow_inf=True, none=True))
         check.choice("scripted_plan", self.scripted_plan, SCRIPTED_PLANS)
@@ -177,7 +182,8 @@ def make_solver(cfg: TaskConfig, scene: Scene | None = None, batch: int | None =
     """Solver that flags (never raises on) a non-finite state: the env ends the episode instead.
     ``params``/``substeps``: per-cloth parameters and the step count of a variation set."""
     return Solver(scene or build_scene(cfg), dt=cfg.dt, substeps=substeps or cfg.substeps,
-                  integrator=cfg.integrator, batch=batch, on_nonfinite="flag", params=params)
+                  integrator=cfg.integrator, batch=batch, on_nonfinite="flag", params=params,
+                  bound=cfg.substep_bound, safety=cfg.substep_safety)
 
 
 def clip_handle_velocity(handle: np.ndarray, velocity: np.ndarray, cfg: TaskConfig) -> np.ndarray:

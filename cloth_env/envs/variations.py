@@ -373,7 +373,8 @@ def set_substeps(base: TaskConfig, space: VariationSpace) -> int:
     if base.substeps is not None:
         return base.substeps
     scene = task.build_scene(physics_base(base, space))
-    return stable_substeps(scene, base.dt, space.corner(base), base.integrator)
+    return stable_substeps(scene, base.dt, space.corner(base), base.integrator, base.substep_safety,
+                           base.substep_bound)
 
 
 # -- disk cache ------------------------------------------------------------------------------------

@@ -16,6 +16,7 @@ from typing import Callable
 import numpy as np
 
 from . import _validate as check
+from . import bounds as _bounds
 from . import params as _params
 from .params import ClothParams
 from ._kernels.integrate import run_semi_implicit
@@ -62,30 +63,38 @@ def _limit(stability: Callable[[float, float], float], omega: float, c: float) -
     return stability(omega, c)
 
 
-def _cloth_limits(model, drag, params: ClothParams, spec: IntegratorSpec) -> tuple[np.ndarray, np.ndarray]:
-    """Per cloth of (expanded) ``params``: Gershgorin ω_max and the largest stable substep h."""
-    omega, c = _params.cloth_bounds(model, drag, params)
+def _cloth_limits(model, drag, params: ClothParams, spec: IntegratorSpec,
+                  bound: str = "gershgorin") -> tuple[np.ndarray, np.ndarray]:
+    """Per cloth of (expanded) ``params``: ω_max (from ``bound``) and the largest stable substep h."""
+    if bound == "spectral":
+        omega, c = _bounds.spectral_bounds(model, drag, params.stiffness_scale, params.damping_scale,
+                                           params.mass_scale)
+    else:
+        omega, c = _params.cloth_bounds(model, drag, params)
     h = np.array([_limit(spec.stability, float(w), float(r)) for w, r in zip(omega, c)])
     return omega, h
 
 
 def stable_substeps(scene: Scene, dt: float, params: ClothParams | None = None,
-                    integrator: str = "semi_implicit", safety: float = 0.5) -> int:
+                    integrator: str = "semi_implicit", safety: float = 0.5,
+                    bound: str = "gershgorin") -> int:
     """Fewest substeps per control step ``dt`` that keep every cloth of ``params`` (or the scene's
-    cloth, ``params=None``) within ``safety`` × the integrator's stability bound; 1 for the
-    unconditionally stable integrators. The value ``Solver(..., substeps=None)`` picks."""
+    cloth, ``params=None``) within ``safety`` × the integrator's stability bound at the ``bound``
+    estimate of ω_max (:mod:`.bounds`); 1 for the unconditionally stable integrators. The value
+    ``Solver(..., substeps=None)`` picks."""
     check.instance("scene", scene, Scene, "a Scene")
     check.choice("integrator", integrator, sorted(INTEGRATORS))
+    check.choice("bound", bound, _bounds.BOUNDS)
     dt = check.positive("dt", dt)
     safety = check.in_range("safety", safety, 1e-6, 1.0)
     spec = INTEGRATORS[integrator]
     if params is None:
-        h_max = spec.stability(scene.model.omega_max(),
-                               scene.model.damping_rate_max() + (scene.drag or 0.0))
+        h_max = spec.stability(*_bounds.model_bounds(scene.model, scene.drag, bound))
     else:
         if not isinstance(params, ClothParams):
             raise TypeError(f"params must be a ClothParams or None, got {type(params).__name__}")
-        h_max = float(np.min(_cloth_limits(scene.model, scene.drag, params.expand(params.batch or 1), spec)[1]))
+        h_max = float(np.min(_cloth_limits(scene.model, scene.drag, params.expand(params.batch or 1), spec,
+                                           bound)[1]))
     if not spec.explicit:
         return 1
     if not h_max > 0.0:
@@ -122,6 +131,9 @@ class Solver:
         integrator: a key of :data:`INTEGRATORS`.
         batch: number of cloths stepped together (None: a single cloth).
         safety: fraction of the stability bound used when choosing substeps, in (0, 1].
+        bound: how ω_max is estimated (:mod:`.bounds`): ``"gershgorin"`` (row sums, the default)
+            or ``"spectral"`` (largest eigenvalue of the spring-weighted Laplacian: a bound valid in
+            every configuration, 1.26× tighter on the default cloth).
         on_nonfinite: ``"raise"`` (:class:`SimulationDiverged`) or ``"flag"``.
         params: per-cloth material and colliders (:class:`ClothParams`, ``batch`` cloths, or
             fields broadcast to all), or ``None``: every cloth is the scene's. Substeps (when
@@ -131,9 +143,11 @@ class Solver:
     def __init__(self, scene: Scene, dt: float = 0.05, *, substeps: int | None = None,
                  integrator: str = "semi_implicit", batch: int | None = None, safety: float = 0.5,
                  allow_unstable: bool = False, on_nonfinite: str = "raise",
-                 params: ClothParams | None = None) -> None:
+                 params: ClothParams | None = None, bound: str = "gershgorin") -> None:
         check.instance("scene", scene, Scene, "a Scene")
         check.choice("integrator", integrator, sorted(INTEGRATORS))
+        check.choice("bound", bound, _bounds.BOUNDS)
+        self.bound = bound
         check.choice("on_nonfinite", on_nonfinite, ("raise", "flag"))
         allow_unstable = check.boolean("allow_unstable", allow_unstable)
         substeps = check.integer("substeps", substeps, 1, 10_000_000, none=True)
@@ -152,11 +166,12 @@ class Solver:
         # Per cloth (params given): bounds of each scaled cloth, h_max the smallest of them.
         self._cloth_omega = self._cloth_h_max = None
         if params is None:
-            omega = model.omega_max()
-            self.h_max = self.spec.stability(omega, self.damping_rate())
+            omega, rate = _bounds.model_bounds(model, scene.drag, bound)
+            self.h_max = self.spec.stability(omega, rate)
             which = "this cloth"
         else:
-            self._cloth_omega, self._cloth_h_max = _cloth_limits(model, scene.drag, params, self.spec)
+            self._cloth_omega, self._cloth_h_max = _cloth_limits(model, scene.drag, params, self.spec,
+                                                                 bound)
             worst = int(np.argmin(self._cloth_h_max))
             omega, self.h_max = float(self._cloth_omega[worst]), float(self._cloth_h_max[worst])
             which = f"cloth {worst} of params" if (self.batch or 1) > 1 else "this cloth (with params)"
@@ -180,7 +195,7 @@ class Solver:
             self._write_params(np.arange(self.batch or 1), params)
 
     def damping_rate(self) -> float:
-        return self.model.damping_rate_max() + (self.scene.drag or 0.0)
+        return _bounds.model_bounds(self.model, self.scene.drag, self.bound)[1]
 
     def _pack(self) -> None:
         m, sc = self.model, self.scene
@@ -235,7 +250,7 @@ class Solver:
         self._collider_sets = [self.scene.colliders] * b
         self._density = np.full((b, 1), m.total_mass / (m.width * m.height))
         if self._cloth_h_max is None:
-            self._cloth_omega = np.full(b, m.omega_max())
+            self._cloth_omega = np.full(b, _bounds.model_bounds(m, self.scene.drag, self.bound)[0])
             self._cloth_h_max = np.full(b, self.h_max)
         cc = _params.pack_cloth_colliders(self.scene, None, b)
         self._cloth_colliders = cc
@@ -307,7 +322,7 @@ class Solver:
         _params.check_colliders(self.scene, p)
         if rows.size == 0:
             return
-        omega, h_max = _cloth_limits(self.model, self.scene.drag, p, self.spec)
+        omega, h_max = _cloth_limits(self.model, self.scene.drag, p, self.spec, self.bound)
         if self.spec.explicit and not allow_unstable and np.any(self.h > h_max):
             i = int(np.argmin(h_max))
             need = math.ceil(self.dt / h_max[i]) if h_max[i] > 0 else "none (the bound is 0)"

@@ -1,0 +1,89 @@
+"""Bounds on the largest frequency of a cloth, which set the explicit integrators' substeps.
+
+Two bounds of ω_max² = λ_max(M⁻¹K) over the free particles (pins and the handle are kinematic,
+so their rows are removed: Dirichlet conditions) and of the dashpot rate λ_max(M⁻¹C):
+
+* ``"gershgorin"``: the largest row sum ``2 Σ k / m_i``. Cheap, and 1.5× too high on the default
+  cloth (2 205 against a true 1 462 rad/s).
+* ``"spectral"``: the largest eigenvalue of the scalar, spring-weighted graph Laplacian
+  ``L = Σ_s k_s (e_i − e_j)(e_i − e_j)ᵀ`` scaled by ``M^-½`` on both sides. It bounds the
+  spectrum of the real stiffness matrix in **every** configuration: a spring's Hessian is
+  ``k[u uᵀ + g (I − u uᵀ)]`` with geometric factor ``g = 1 − L0/|d| < 1``, so its quadratic form
+  ``k[((Δv)·u)² + g|Δv⊥|²] ≤ k|Δv|²``, i.e. ``K(x) ≤ L ⊗ I₃`` for all positions x. The same holds
+  for the dashpots (``ν((Δv)·u)² ≤ ν|Δv|²``). During an episode the bound can only get looser:
+  a torn spring subtracts a positive semi-definite term from L, and contacts are projections
+  (they set positions and velocities; they add no stiffness).
+
+The spectral bound takes a dense symmetric eigen-solve of an ``n_free × n_free`` matrix (≈5 ms
+for a 16×16 cloth); above :data:`DENSE_LIMIT` free particles it falls back to Gershgorin.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .model import FAMILIES, ClothModel
+
+BOUNDS = ("gershgorin", "spectral")
+DENSE_LIMIT = 2500  # free particles: above it the O(n³) eigen-solve costs seconds
+
+
+def _scaled_family_laplacians(model: ClothModel, per_spring: np.ndarray) -> np.ndarray:
+    """``(n_families, n_free, n_free)``: ``M^-½ L_f M^-½`` of each family's springs, kinematic
+    particles removed."""
+    free = model.inv_mass > 0
+    idx = np.full(model.n_particles, -1)
+    idx[free] = np.arange(int(free.sum()))
+    nf = int(free.sum())
+    out = np.zeros((len(FAMILIES), nf, nf))
+    i, j = idx[model.springs[:, 0]], idx[model.springs[:, 1]]
+    for f in range(len(FAMILIES)):
+        sel = model.family == f
+        a, b, w = i[sel], j[sel], per_spring[sel]
+        for p in (a, b):  # diagonal: each end that is free
+            np.add.at(out[f], (p[p >= 0], p[p >= 0]), w[p >= 0])
+        both = (a >= 0) & (b >= 0)  # off-diagonal: springs between two free particles
+        np.add.at(out[f], (a[both], b[both]), -w[both])
+        np.add.at(out[f], (b[both], a[both]), -w[both])
+    s = np.sqrt(model.inv_mass[free])
+    return out * s[None, :, None] * s[None, None, :]
+
+
+def _largest(a: np.ndarray) -> float:
+    return float(np.linalg.eigvalsh(a)[-1]) if a.size else 0.0
+
+
+def spectral_bounds(model: ClothModel, drag: float | None, stiffness_scale: np.ndarray,
+                    damping_scale: np.ndarray, mass_scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per cloth (rows of the scale arrays, shapes ``(b, n_families)`` and ``(b,)``): the spectral
+    bounds ω_max (rad/s) and damping rate (1/s, dashpots plus the medium ``drag``)."""
+    b = mass_scale.shape[0]
+    drag = float(drag or 0.0)
+    nf = int(np.count_nonzero(model.inv_mass > 0))
+    if nf == 0:
+        return np.zeros(b), np.full(b, drag)
+    if nf > DENSE_LIMIT:
+        from .params import ClothParams, cloth_bounds
+        return cloth_bounds(model, drag, ClothParams(stiffness_scale, damping_scale, mass_scale))
+    lk = _scaled_family_laplacians(model, model.stiffness)
+    lc = _scaled_family_laplacians(model, model.damping)
+    omega, c = np.empty(b), np.empty(b)
+    # Variation sets repeat few distinct cloths in a batch; solve each distinct one once.
+    seen: dict[bytes, tuple[float, float]] = {}
+    for r in range(b):
+        key = np.concatenate([stiffness_scale[r], damping_scale[r], mass_scale[r:r + 1]]).tobytes()
+        if key not in seen:
+            w2 = _largest(np.tensordot(stiffness_scale[r], lk, 1)) / mass_scale[r]
+            cr = _largest(np.tensordot(damping_scale[r], lc, 1)) / mass_scale[r]
+            seen[key] = (float(np.sqrt(max(w2, 0.0))), max(cr, 0.0) + drag)
+        omega[r], c[r] = seen[key]
+    return omega, c
+
+
+def model_bounds(model: ClothModel, drag: float | None, bound: str) -> tuple[float, float]:
+    """ω_max (rad/s) and damping rate (1/s, with ``drag``) of the unscaled cloth."""
+    if bound == "gershgorin":
+        return model.omega_max(), model.damping_rate_max() + float(drag or 0.0)
+    ones = np.ones((1, len(FAMILIES)))
+    w, c = spectral_bounds(model, drag, ones, ones, np.ones(1))
+    return float(w[0]), float(c[0])
