@@ -15,6 +15,7 @@ the last must be 0; memory must not grow with the number of episodes.
     python -m cloth_env.bench.soak                       # 10⁶ env steps
     python -m cloth_env.bench.soak --steps 20000         # a short check
     python -m cloth_env.bench.soak --steps 20000 --md docs/results/soak.md   # also write the summary
+    python -m cloth_env.bench.soak --env-kwargs '{"substep_bound": "spectral", "substep_safety": 0.9}'
 """
 
 from __future__ import annotations
@@ -140,10 +141,17 @@ def main(argv=None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--scenes", type=str, default=None,
                     help='JSON {"name": {env kwargs}} replacing the built-in scenes')
+    ap.add_argument("--env-kwargs", type=str, default=None,
+                    help="JSON {env kwargs} added to every scene (e.g. a substep setting)")
     add_md_argument(ap)
     args = ap.parse_args(argv)
     run = Run("cloth_env.bench.soak", argv)
     scenes = json.loads(args.scenes) if args.scenes else SCENES
+    if args.env_kwargs:
+        extra = json.loads(args.env_kwargs)
+        if not isinstance(extra, dict):
+            ap.error(f"--env-kwargs must be a JSON object of env keywords, got {args.env_kwargs!r}")
+        scenes = {name: {**kw, **extra} for name, kw in scenes.items()}
     r = soak(args.steps, scenes, args.seed)
     t = r["totals"]
     run.tee()

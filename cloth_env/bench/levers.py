@@ -1,0 +1,166 @@
+"""The speed levers of issue 14, each alone and together, side by side in one run.
+
+Every configuration is a worker process (its own Numba threads, warmed up once) that steps the
+native vector env with uniform random actions; the parent asks the workers in turn for one timed
+block of steps per repeat, so machine load drifts over all configurations alike, and reports
+medians. A configuration is env kwargs plus, optionally, another checkout of the code (``--tree
+NAME=PATH``: a ``git worktree`` of an earlier commit, imported in place of this one), which is
+how a code change with no switch (compiled task evaluation) is measured against the code before it.
+
+Each row also gives the drape error of the configuration's target drape against a fine reference
+(the same scripted episode at ``--fine-substeps`` substeps, float64), mean and max over particles.
+
+    python -m cloth_env.bench.levers --quick
+    python -m cloth_env.bench.levers --tree before=/path/to/old/checkout --md docs/results/levers.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from cloth_env.bench._report import Run, add_md_argument
+
+FAST = {"substep_bound": "spectral", "substep_safety": 0.9}  # lever 1 (margin: see the stability page)
+
+# label, tree (None = this checkout), env kwargs
+CONFIGS = [
+    ("default", None, {}),
+    ("1: spectral bound, safety 0.9", None, FAST),
+    ("2: float32", None, {"dtype": "float32"}),
+    ("1 + 2", None, {**FAST, "dtype": "float32"}),
+]
+
+
+# -- worker --------------------------------------------------------------------------------------
+def _worker(env_id: str, kwargs: dict, num_envs: int, steps: int, fine_substeps: int) -> None:
+    """Line protocol on stdin/stdout: a ``run`` line → one timed block, ``quit`` → exit."""
+    import warnings
+
+    warnings.filterwarnings("ignore", category=DeprecationWarning)
+    import gymnasium as gym
+
+    import cloth_env  # noqa: F401
+    from cloth_env.envs import task
+
+    venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+    venv.reset(seed=0)
+    rng = np.random.default_rng(0)
+    low, high = venv.single_action_space.low, venv.single_action_space.high
+    actions = [rng.uniform(low, high, (num_envs,) + low.shape).astype(np.float32) for _ in range(steps)]
+    for a in actions[: max(1, steps // 10)]:  # warm-up (JIT cache load, first autoresets)
+        venv.step(a)
+    u = venv.unwrapped
+    cfg = u.cfg
+    drape = task.reference_drape(cfg)
+    fine = {**cfg.to_dict(), "substeps": fine_substeps}
+    if "dtype" in fine:
+        fine["dtype"] = "float64"
+    fine_cfg = task.TaskConfig(**fine)
+    fine = task.reference_drape(fine_cfg)
+    err = np.linalg.norm(drape - fine, axis=-1)
+    info = dict(substeps=int(u.solver.substeps), drape_err_mean_mm=1e3 * float(err.mean()),
+                drape_err_max_mm=1e3 * float(err.max()))
+    print(json.dumps(info), flush=True)
+    for line in sys.stdin:
+        if line.strip() == "quit":
+            break
+        t = time.perf_counter()
+        for a in actions:
+            venv.step(a)
+        print(json.dumps(dict(seconds=time.perf_counter() - t)), flush=True)
+    venv.close()
+
+
+# -- parent --------------------------------------------------------------------------------------
+class _Proc:
+    def __init__(self, label, tree, kwargs, args):
+        env = dict(os.environ)
+        if tree is not None:
+            env["PYTHONPATH"] = tree + os.pathsep + env.get("PYTHONPATH", "")
+        cmd = [sys.executable, "-m", "cloth_env.bench.levers", "--worker", json.dumps(
+            dict(env_id=args.env_id, kwargs=kwargs, num_envs=args.num_envs, steps=args.steps,
+                 fine_substeps=args.fine_substeps))]
+        self.label = label
+        self.p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
+                                  cwd=tree or os.getcwd())
+        self.info = json.loads(self._read())
+        self.times: list[float] = []
+
+    def _read(self) -> str:
+        line = self.p.stdout.readline()
+        if not line:
+            raise RuntimeError(f"worker {self.label!r} exited (code {self.p.wait()})")
+        return line
+
+    def run(self) -> None:
+        self.p.stdin.write("run\n")
+        self.p.stdin.flush()
+        self.times.append(json.loads(self._read())["seconds"])
+
+    def close(self) -> None:
+        self.p.stdin.write("quit\n")
+        self.p.stdin.flush()
+        self.p.wait()
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--env-id", default="ClothDrag-v0")
+    ap.add_argument("--num-envs", type=int, default=16)
+    ap.add_argument("--steps", type=int, default=200, help="vector steps per timed block")
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--fine-substeps", type=int, default=1000, help="substeps of the reference drape")
+    ap.add_argument("--quick", action="store_true", help="3 repeats of 100 steps")
+    ap.add_argument("--tree", action="append", default=[], metavar="NAME=PATH",
+                    help="another checkout; adds its default and its lever-1 + 2 rows, labelled NAME")
+    ap.add_argument("--configs", type=str, default=None,
+                    help='JSON [[label, tree or null, {env kwargs}], ...] replacing the built-in rows')
+    ap.add_argument("--worker", type=str, default=None, help=argparse.SUPPRESS)
+    add_md_argument(ap)
+    args = ap.parse_args(argv)
+    if args.worker:
+        _worker(**json.loads(args.worker))
+        return
+    for name in ("num_envs", "steps", "repeats", "fine_substeps"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    if args.quick:
+        args.repeats, args.steps = 3, 100
+    configs = json.loads(args.configs) if args.configs else list(CONFIGS)
+    for spec in args.tree:
+        if "=" not in spec:
+            ap.error(f"--tree must be NAME=PATH, got {spec!r}")
+        name, path = spec.split("=", 1)
+        configs = [(f"{name}: default", path, {}), (f"{name}: 1 + 2", path, {**FAST, "dtype": "float32"})] + configs
+    run = Run("cloth_env.bench.levers", argv)
+    procs = [_Proc(label, tree, kw, args) for label, tree, kw in configs]
+    for _ in range(args.repeats):
+        for p in procs:
+            p.run()
+    for p in procs:
+        p.close()
+    run.tee()
+    base = args.num_envs * args.steps / float(np.median(procs[0].times))
+    print(f"{args.env_id}, native vector env, {args.num_envs} envs, uniform random actions; "
+          f"{args.repeats} interleaved repeats of {args.steps} steps per configuration, medians; "
+          f"drape error: target drape against the same episode at {args.fine_substeps} substeps.\n")
+    print(f"| configuration | env kwargs | substeps | env-steps/s | vs {procs[0].label} | "
+          "drape error mean / max (mm) |")
+    print("|---|---|---|---|---|---|")
+    for p, (label, tree, kw) in zip(procs, configs):
+        rate = args.num_envs * args.steps / float(np.median(p.times))
+        kws = ", ".join(f"{k}={v!r}" for k, v in kw.items()) or "—"
+        print(f"| {label} | {kws} | {p.info['substeps']} | {rate:,.0f} | {rate / base:.2f}× | "
+              f"{p.info['drape_err_mean_mm']:.2f} / {p.info['drape_err_max_mm']:.2f} |")
+    run.finish(args.md)
+
+
+if __name__ == "__main__":
+    main()
