@@ -21,6 +21,7 @@ from .params import ClothParams
 from ._kernels.integrate import run_semi_implicit
 from ._kernels.grid import GridLayout
 from ._kernels import integrators as _alt
+from ._kernels.projective import DEFAULT_ITERATIONS, ProjectiveStepper, run_projective_fresh
 from .scene import Scene
 from .state import ClothState
 
@@ -36,6 +37,16 @@ class IntegratorSpec:
     explicit: bool  # stability-limited: substeps are chosen from the bound
     order: int
     stability: Callable[[float, float], float]  # (omega_max, damping_rate) -> largest stable h
+    # Integrators with state across steps (a factor cache): ``prepare(solver)`` returns the
+    # callable the solver steps with (the driver's signature) instead of ``driver``; it may have
+    # ``invalidate(rows)``, called when ``set_params`` changes those cloths. None: call ``driver``.
+    prepare: Callable | None = None
+    # Iterative integrators: the default of ``Solver(iterations=None)``; None: no iteration count.
+    iterations: int | None = None
+
+
+def _projective(solver: "Solver") -> ProjectiveStepper:
+    return ProjectiveStepper(solver, solver.iterations, solver.chebyshev_rho)
 
 
 def _symplectic_euler_limit(omega: float, c: float) -> float:
@@ -53,6 +64,11 @@ INTEGRATORS: dict[str, IntegratorSpec] = {
     "rk4": IntegratorSpec(_alt.run_rk4, True, 4, _alt.rk4_limit),
     "implicit_euler": IntegratorSpec(_alt.run_implicit_euler, False, 1, _alt.unconditional),
     "xpbd": IntegratorSpec(_alt.run_xpbd, False, 1, _alt.unconditional),
+    # Projective dynamics (Liu et al. 2013): backward Euler by local/global iterations on a
+    # prefactored matrix; converges to nonlinear backward Euler as iterations grow, and every
+    # iterate is stable (cloth_env/sim/_kernels/projective.py).
+    "projective": IntegratorSpec(run_projective_fresh, False, 1, _alt.unconditional,
+                                 prepare=_projective, iterations=DEFAULT_ITERATIONS),
 }
 
 
@@ -126,14 +142,35 @@ class Solver:
         params: per-cloth material and colliders (:class:`ClothParams`, ``batch`` cloths, or
             fields broadcast to all), or ``None``: every cloth is the scene's. Substeps (when
             ``None``) are chosen from the stiffest cloth; :meth:`set_params` changes cloths later.
+        iterations: local/global iterations per substep of an iterative integrator
+            (``"projective"``), an int in [1, 10000]; ``None``: its default (``INTEGRATORS[name]
+            .iterations``, 10 for projective). Giving it to a non-iterative integrator raises.
+        chebyshev_rho: Chebyshev acceleration of ``"projective"`` (Wang 2015) with this estimate of
+            the plain iteration's spectral radius, in [0, 1); ``None`` or 0: off. Too large a value
+            makes the iteration diverge.
     """
 
     def __init__(self, scene: Scene, dt: float = 0.05, *, substeps: int | None = None,
                  integrator: str = "semi_implicit", batch: int | None = None, safety: float = 0.5,
                  allow_unstable: bool = False, on_nonfinite: str = "raise",
-                 params: ClothParams | None = None) -> None:
+                 params: ClothParams | None = None, iterations: int | None = None,
+                 chebyshev_rho: float | None = None) -> None:
         check.instance("scene", scene, Scene, "a Scene")
         check.choice("integrator", integrator, sorted(INTEGRATORS))
+        iterations = check.integer("iterations", iterations, 1, 10_000, none=True)
+        if chebyshev_rho is not None:
+            chebyshev_rho = check.in_range("chebyshev_rho", chebyshev_rho, 0.0, 1.0)
+            if chebyshev_rho >= 1.0:
+                raise ValueError(f"chebyshev_rho must be in [0, 1) (a spectral radius estimate), got {chebyshev_rho!r}")
+        default_iterations = INTEGRATORS[integrator].iterations
+        if default_iterations is None:
+            for name, value in (("iterations", iterations), ("chebyshev_rho", chebyshev_rho)):
+                if value is not None:
+                    iterative = sorted(n for n, sp in INTEGRATORS.items() if sp.iterations is not None)
+                    raise ValueError(f"{name} applies to the iterative integrators {iterative} only, not "
+                                     f"integrator={integrator!r}; leave it None")
+        self.iterations = default_iterations if iterations is None else iterations
+        self.chebyshev_rho = 0.0 if chebyshev_rho is None else chebyshev_rho
         check.choice("on_nonfinite", on_nonfinite, ("raise", "flag"))
         allow_unstable = check.boolean("allow_unstable", allow_unstable)
         substeps = check.integer("substeps", substeps, 1, 10_000_000, none=True)
@@ -178,6 +215,8 @@ class Solver:
         if params is not None:
             self._enable_params()
             self._write_params(np.arange(self.batch or 1), params)
+        # What step() calls: the driver, or the stateful stepper of an integrator with `prepare`.
+        self._driver = self.spec.driver if self.spec.prepare is None else self.spec.prepare(self)
 
     def damping_rate(self) -> float:
         return self.model.damping_rate_max() + (self.scene.drag or 0.0)
@@ -320,6 +359,8 @@ class Solver:
         if self._cloth_colliders is None:
             self._enable_params()
         self._write_params(rows, p)
+        if hasattr(self._driver, "invalidate"):
+            self._driver.invalidate(rows)
         self._cloth_omega[rows] = omega
         self._cloth_h_max[rows] = h_max
         self.h_max = float(self._cloth_h_max.min())
@@ -390,7 +431,7 @@ class Solver:
             self._grid.run(self.substeps, self.h, x, v, alive, self._gravity, self._drag, wind, planes,
                            spheres, capsules, boxes, self._max_force, self._max_strain)
         else:
-            self.spec.driver(self.substeps, self.h, x, v, alive, self._si, self._sj, self._rest, self._k,
+            self._driver(self.substeps, self.h, x, v, alive, self._si, self._sj, self._rest, self._k,
                              self._nu, self._fs, self._inc, self._inc_sign, self._mass, self._inv_mass,
                              self._gravity, self._drag, wind, self.model.n_particles, planes, spheres,
                              capsules, boxes, self._max_force, self._max_strain)
