@@ -424,6 +424,9 @@ BAD_SOLVER = {
     "allow_unstable": _flag(),
     "on_nonfinite": _choice("ignore"),
     "params": [("params", T), ({"mass_scale": 1.0}, T)],
+    # projective's iteration count; 5: given to the (default) semi-implicit integrator, which has none
+    "iterations": _count(1, 10_000, none_ok=True) + [(5, V)],
+    "chebyshev_rho": [("0.5", T), (True, T), (-0.1, V), (1.0, V), (NAN, V), (0.5, V)],  # 0.5: not projective
 }
 SOLVER_WITHOUT_RANGE = {"scene", "allow_unstable", "params"}  # params: ClothParams checks its own fields
 BAD_CLOTH_STATE = {  # ClothState(x, v, alive, t) of the 6 × 6 cloth (36 particles)

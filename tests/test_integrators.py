@@ -105,7 +105,7 @@ def test_forced_unstable_step_is_refused_and_auto_substeps_suffice(name):
     assert st.is_finite()
 
 
-@pytest.mark.parametrize("name", ["implicit_euler", "xpbd"])
+@pytest.mark.parametrize("name", ["implicit_euler", "xpbd", "projective"])
 def test_unconditionally_stable_integrators_default_to_one_substep(name):
     solver = Solver(Scene(build_grid_cloth(4, 4)), 0.05, integrator=name)
     assert solver.substeps == 1 and math.isinf(solver.h_max)

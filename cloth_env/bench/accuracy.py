@@ -58,6 +58,7 @@ SWEEP = {
     "rk4": (40, 80, 160, 320),
     "implicit_euler": (2, 4, 8, 16, 32, 64, 128, 256, 512),
     "xpbd": (5, 10, 20, 40, 80, 160, 320, 640, 1280),
+    "projective": (2, 4, 8, 16, 32, 64, 128, 256, 512),
 }
 # Drag scene: a coarse and a fine run each (None = the env's default, auto substeps).
 DRAG_SWEEP = {
@@ -68,6 +69,7 @@ DRAG_SWEEP = {
     "rk4": (40, 320),
     "implicit_euler": (1, 8, 64),
     "xpbd": (5, 40, 1280),
+    "projective": (1, 8, 64),
 }
 
 # Small cloth (5×5, ω_max ≈ 590 rad/s), T = 0.5 s: here every method reaches its asymptotic
@@ -81,6 +83,7 @@ ORDER_SWEEP = {
     "rk4": (20, 40, 80),
     "implicit_euler": (160, 320, 640),
     "xpbd": (160, 320, 640),
+    "projective": (160, 320, 640),
 }
 REF_SUBSTEPS = 2000  # reference: RK4, h = 2.5e-5 s; checked against 1000 (h = 5e-5 s)
 
@@ -266,7 +269,7 @@ def main(argv=None) -> None:
     register_generic()
     if args.quick:
         rows = cols = 8
-        sweep = {k: v[:3] if k not in ("implicit_euler", "xpbd") else v[-4:-1] for k, v in SWEEP.items()}
+        sweep = {k: v[:3] if k not in ("implicit_euler", "xpbd", "projective") else v[-4:-1] for k, v in SWEEP.items()}
         ref_sub, repeats = 1000, 1
     else:
         rows = cols = 16

@@ -38,6 +38,10 @@ SCENES = {
     "default": {},
     "stiff": {"stiffness": (1e4, 5e3, 1e3), "max_force": 220.0, "observe_velocities": True},
     "heavy tearing": {"max_force": 1.2},
+    # Projective dynamics at its default 1 substep and 10 iterations, default and stiff cloth.
+    "projective": {"integrator": "projective"},
+    "stiff, projective": {"stiffness": (1e4, 5e3, 1e3), "max_force": 220.0, "observe_velocities": True,
+                          "integrator": "projective"},
 }
 
 POLICIES = ("random", "bang-bang", "corner-hold", "yank")

@@ -167,8 +167,8 @@ class Solver:
             for name, value in (("iterations", iterations), ("chebyshev_rho", chebyshev_rho)):
                 if value is not None:
                     iterative = sorted(n for n, sp in INTEGRATORS.items() if sp.iterations is not None)
-                    raise ValueError(f"{name} applies to the iterative integrators {iterative} only, not "
-                                     f"integrator={integrator!r}; leave it None")
+                    raise ValueError(f"{name} must be None for integrator={integrator!r}: it applies to the "
+                                     f"iterative integrators {iterative} only")
         self.iterations = default_iterations if iterations is None else iterations
         self.chebyshev_rho = 0.0 if chebyshev_rho is None else chebyshev_rho
         check.choice("on_nonfinite", on_nonfinite, ("raise", "flag"))
