@@ -124,24 +124,58 @@ def solve_cloth(L, U, inv_diag, r, n, bw):
         s0 = r[i, 0]
         s1 = r[i, 1]
         s2 = r[i, 2]
-        for q in range(max(0, i - bw), i):
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        q0 = max(0, i - bw)
+        q = q0
+        # Two partial sums per column: shorter dependency chains (no fastmath to do it for us).
+        while q + 1 < i:
+            lv = L[i, i - q]
+            lw = L[i, i - q - 1]
+            s0 -= lv * r[q, 0]
+            s1 -= lv * r[q, 1]
+            s2 -= lv * r[q, 2]
+            t0 += lw * r[q + 1, 0]
+            t1 += lw * r[q + 1, 1]
+            t2 += lw * r[q + 1, 2]
+            q += 2
+        if q < i:
             lv = L[i, i - q]
             s0 -= lv * r[q, 0]
             s1 -= lv * r[q, 1]
             s2 -= lv * r[q, 2]
         dinv = inv_diag[i]
-        r[i, 0] = s0 * dinv
-        r[i, 1] = s1 * dinv
-        r[i, 2] = s2 * dinv
+        r[i, 0] = (s0 - t0) * dinv
+        r[i, 1] = (s1 - t1) * dinv
+        r[i, 2] = (s2 - t2) * dinv
     for i in range(n - 1, -1, -1):
         s0 = r[i, 0]
         s1 = r[i, 1]
         s2 = r[i, 2]
-        for q in range(i + 1, min(n, i + bw + 1)):
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        q1 = min(n, i + bw + 1)
+        q = i + 1
+        while q + 1 < q1:
+            uv = U[i, q - i]
+            uw = U[i, q + 1 - i]
+            s0 -= uv * r[q, 0]
+            s1 -= uv * r[q, 1]
+            s2 -= uv * r[q, 2]
+            t0 += uw * r[q + 1, 0]
+            t1 += uw * r[q + 1, 1]
+            t2 += uw * r[q + 1, 2]
+            q += 2
+        if q < q1:
             uv = U[i, q - i]
             s0 -= uv * r[q, 0]
             s1 -= uv * r[q, 1]
             s2 -= uv * r[q, 2]
+        s0 -= t0
+        s1 -= t1
+        s2 -= t2
         dinv = inv_diag[i]
         r[i, 0] = s0 * dinv
         r[i, 1] = s1 * dinv
@@ -192,9 +226,10 @@ def _local_global_rhs(c, n_per, s_per, h, x, xn, alive, si, sj, rest, k, nu, inv
         kk = k[s]
         dn = nu[s] * nuh
         if length > 1e-12:
-            ux = dx / length
-            uy = dy / length
-            uz = dz / length
+            inv = 1.0 / length
+            ux = dx * inv
+            uy = dy * inv
+            uz = dz * inv
             # h² w_s p_s = h² alive [k L0 u + (ν/h)(d − ((d − e_n)·u) u)]
             la = a - o
             lb = b - o
