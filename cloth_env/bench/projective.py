@@ -92,7 +92,8 @@ def main(argv=None) -> None:
     for name, kw in (("projective", dict(iterations=2)), ("projective", dict(iterations=2, chebyshev_rho=0.5)),
                      ("implicit_euler", {}), ("xpbd", {}), ("semi_implicit", {}), ("rk4", {})):
         for b in (None, BATCH):
-            Solver(warm, DT, substeps=2 if name != "semi_implicit" else None, integrator=name, batch=b,
+            Solver(warm, DT, substeps=2 if name in ("projective", "implicit_euler", "xpbd") else None,
+                   integrator=name, batch=b,
                    **kw).step(Solver(warm, DT, batch=b).make_state())
 
     lines = [f"16×16 cloth swinging from its two top corners, T = {t_end:g} s in {steps} control steps of "

@@ -9,6 +9,7 @@ NOTES = {  # name → (force evaluations per substep, stability bound the solver
     "rk4": ("4", "spectral radius of the RK4 matrix ≤ 1 (2√2/ω undamped)"),
     "implicit_euler": ("1 + CG", "unconditional"),
     "xpbd": ("constraint sweep", "unconditional (1 by default; pass `substeps`, 40 gives a usable cloth)"),
+    "projective": ("`iterations` local steps + band solves (10 by default)", "unconditional"),
 }
 scene = Scene(build_grid_cloth(16, 16))  # the default cloth and scene
 print("| name | order | force evaluations / substep | stability bound used by the solver "

@@ -31,6 +31,7 @@ run throughput python -m cloth_env.bench.throughput --quick --md $R/throughput.m
 run soak       env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.soak --steps 24000 --seed 3000000 --md $R/soak.md
 run stability  env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.stability
 run accuracy   env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.accuracy --quick --out $R/accuracy_quick
+run projective env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.projective --quick --md $R/projective.md
 run vs_rev     env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.vs_rev 7 --cpu --md $R/vs_rev.md
 # Doc examples: the page shows the script (snippet) and this output.
 W="python -m cloth_env.bench._report"
