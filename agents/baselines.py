@@ -62,6 +62,8 @@ class ScriptedPolicy:
         self.index = np.zeros((), dtype=np.int64)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
+        if getattr(self.env, "obs_mode", "positions") != "positions":  # image observations: the
+            obs = self.env._observe_vector()  # controller reads the positions vector it would observe
         h = np.asarray(obs[3 * self.handle:3 * self.handle + 3], dtype=np.float64)
         a, self.index = task.scripted_action(h, self.index, self.waypoints, self.speed, self.cfg,
                                              tol=1e-3)  # float32 observations: mm tolerance

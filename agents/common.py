@@ -1,8 +1,8 @@
 """Shared helpers of the training scripts: hyperparameter files, env construction, runs on disk.
 
 The hyperparameter file follows rl-baselines3-zoo's format (one top-level key per env id; ``n_envs``,
-``n_timesteps``, ``policy``, ``normalize`` and ``policy_kwargs`` are read by the script, every other key
-goes to the PPO constructor; ``lin_<x>`` is a linear schedule from ``x`` to 0), so the same file also
+``n_timesteps``, ``policy``, ``normalize``, ``frame_stack`` and ``policy_kwargs`` are read by the script,
+every other key goes to the PPO constructor; ``lin_<x>`` is a linear schedule from ``x`` to 0), so the same file also
 works with ``python -m rl_zoo3.train --algo ppo --env ClothDrag-v0 --gym-packages cloth_env -conf ...``.
 """
 
@@ -40,8 +40,8 @@ STATS_FILE = "train_stats.json"
 CLOTH_INFO_KEYS = ("drape_score", "is_success", "torn_total")
 
 # Keys of a zoo hyperparameter entry consumed by the script; everything else is a PPO argument.
-_SCRIPT_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "normalize_kwargs", "policy_kwargs")
-_UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "frame_stack", "callback", "vec_env_wrapper")
+_SCRIPT_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "normalize_kwargs", "frame_stack", "policy_kwargs")
+_UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "callback", "vec_env_wrapper")
 _SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
 
 
@@ -105,6 +105,15 @@ def _normalize_kwargs(value: Any) -> dict[str, Any] | None:
     return dict(value)
 
 
+def frame_stack_of(value: Any) -> int | None:
+    """The zoo's ``frame_stack`` key: ``None`` (absent) or the number of frames ``VecFrameStack`` stacks."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"frame_stack must be an integer >= 1 (frames stacked by VecFrameStack), got {value!r}")
+    return int(value)
+
+
 def split_hyperparams(entry: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     """``(script settings, PPO keyword arguments)`` from a zoo entry, with schedules resolved."""
     entry = dict(entry)
@@ -116,6 +125,7 @@ def split_hyperparams(entry: dict[str, Any]) -> tuple[dict[str, Any], dict[str, 
         "n_timesteps": int(float(entry.pop("n_timesteps", 100_000))),
         "policy": entry.pop("policy", "MlpPolicy"),
         "normalize": norm,
+        "frame_stack": frame_stack_of(entry.pop("frame_stack", None)),
     }
     entry.pop("normalize_kwargs", None)
     ppo = dict(entry)
@@ -328,6 +338,85 @@ def load_obs_normalizer(stats: Path | None, env_id: str, env_kwargs: dict[str, A
     norm.training = False
     norm.norm_reward = False
     return norm
+
+
+# -- observation wrappers (image observations, frame stacking) --------------------------------------
+def _image_keys(space) -> list[str | None]:
+    """The image parts of an observation space: ``[None]`` for an image Box, the keys of a Dict's images."""
+    from gymnasium import spaces
+    from stable_baselines3.common.preprocessing import is_image_space
+
+    if isinstance(space, spaces.Dict):
+        return [k for k, s in space.spaces.items() if is_image_space(s)]
+    return [None] if is_image_space(space) else []
+
+
+def check_normalize(space, norm: dict[str, Any] | None) -> None:
+    """Images must not go through ``VecNormalize``'s observation normalisation: it turns the uint8 image
+    space into a float Box that ``CnnPolicy`` rejects (SB3 asserts in ``NatureCNN``), and ``CnnPolicy``
+    scales the pixels by 1/255 itself. Raise a clear error naming the key instead."""
+    if norm is None or not norm.get("norm_obs", True):
+        return
+    images = _image_keys(space)
+    keys = norm.get("norm_obs_keys")
+    hit = [k for k in images if k is None or keys is None or k in keys]
+    if hit:
+        what = "the image observation" if hit == [None] else f"the image observation keys {hit}"
+        raise ValueError(f"normalize: norm_obs=True would normalise {what}; set "
+                         f"\"normalize={{'norm_obs': False, 'norm_reward': True}}\" (CnnPolicy scales pixels "
+                         f"itself) or, for a Dict observation, norm_obs_keys without the images")
+
+
+def wrap_observations(venv, frame_stack: int | None):
+    """rl-baselines3-zoo's wrappers after ``VecNormalize``: ``VecFrameStack(frame_stack)``, then
+    ``VecTransposeImage`` for channel-last images (the one SB3 would add to the training env itself;
+    added here to the evaluation envs too, so that both wrapper chains match layer by layer, which
+    ``EvalCallback``'s statistics synchronisation needs)."""
+    from gymnasium import spaces
+    from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
+    from stable_baselines3.common.vec_env import VecFrameStack, VecTransposeImage, is_vecenv_wrapped
+
+    if frame_stack is not None:
+        venv = VecFrameStack(venv, frame_stack)
+    space = venv.observation_space
+    subspaces = list(space.spaces.values()) if isinstance(space, spaces.Dict) else [space]
+    if not is_vecenv_wrapped(venv, VecTransposeImage) and any(
+            is_image_space(s) and not is_image_space_channels_first(s) for s in subspaces):
+        venv = VecTransposeImage(venv)
+    return venv
+
+
+class FrameStacker:
+    """``VecFrameStack``'s stacking for one unvectorised env (evaluate / enjoy play ``gym.make`` envs):
+    ``reset(obs)`` at an episode start (zeros, then the first frame), ``__call__(obs)`` each step."""
+
+    def __init__(self, n_stack: int, observation_space) -> None:
+        from stable_baselines3.common.vec_env.stacked_observations import StackedObservations
+
+        self.stack = StackedObservations(1, n_stack, observation_space)
+        self._started = False
+
+    def new_episode(self) -> None:
+        """The next observation is an episode's first (for callers that do not call ``reset``)."""
+        self._started = False
+
+    def reset(self, obs):
+        self._started = True
+        return self._one(self.stack.reset(self._batch(obs)))
+
+    def __call__(self, obs):
+        if not self._started:
+            return self.reset(obs)
+        stacked, _ = self.stack.update(self._batch(obs), np.zeros(1, dtype=bool), [{}])
+        return self._one(stacked)
+
+    @staticmethod
+    def _batch(obs):
+        return {k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else np.asarray(obs)[None]
+
+    @staticmethod
+    def _one(obs):
+        return {k: v[0] for k, v in obs.items()} if isinstance(obs, dict) else obs[0]
 
 
 def cli_main(run: Callable[[list[str] | None], Any], argv: list[str] | None = None,

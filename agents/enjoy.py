@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents import common
-from agents.evaluate import baseline_policies, ppo_policy
+from agents.evaluate import baseline_policies, ppo_policy, reset_policy, run_frame_stack
 
 
 def record(env: gym.Env, make_policy, seeds: list[int], every: int = 1,
@@ -36,6 +36,7 @@ def record(env: gym.Env, make_policy, seeds: list[int], every: int = 1,
     for i, seed in enumerate(seeds):
         obs, _ = env.reset(seed=seed, options=None if variations is None else {"variation": variations[i]})
         policy = make_policy(env, seed)
+        reset_policy(policy)
         frames.append(env.render())
         total, step, done = 0.0, 0, False
         while not done:
@@ -102,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
             make = next(iter(baseline_policies([args.baseline]).values()))
         else:
             model, stats = common.model_and_stats(args.run, args.model)
-            policy = ppo_policy(model, stats, cfg["env"], cfg["env_kwargs"])
+            policy = ppo_policy(model, stats, cfg["env"], cfg["env_kwargs"], frame_stack=run_frame_stack(cfg))
             make = lambda e, s: policy  # noqa: E731
         ids = args.variation_ids
         n = len(ids) if ids else args.episodes

@@ -39,20 +39,51 @@ Policy = Callable[[np.ndarray], np.ndarray]
 METRICS = ("return", "drape_score", "is_success", "torn")
 
 
+class PPOPolicy:
+    """``obs → action`` of a saved PPO model: observations normalised with the run's frozen stats,
+    then stacked as the run's ``VecFrameStack`` did (``frame_stack``); ``reset()`` at each episode
+    start (``run_episodes`` and ``agents.enjoy.record`` call it) empties the frame stack."""
+
+    def __init__(self, model_path: Path, stats: Path | None, env_id: str, env_kwargs: dict[str, Any],
+                 deterministic: bool = True, frame_stack: int | None = None) -> None:
+        from stable_baselines3 import PPO
+
+        self.model = PPO.load(str(model_path), device="cpu")
+        self.norm = common.load_obs_normalizer(stats, env_id, env_kwargs)
+        self.deterministic = deterministic
+        self.stacker = None
+        if frame_stack is not None:
+            space = gym.make(env_id, **env_kwargs).observation_space if self.norm is None else self.norm.observation_space
+            self.stacker = common.FrameStacker(frame_stack, space)
+
+    def reset(self) -> None:
+        if self.stacker is not None:
+            self.stacker.new_episode()
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        if self.norm is not None:
+            obs = self.norm.normalize_obs(obs)
+        if self.stacker is not None:
+            obs = self.stacker(obs)
+        return self.model.predict(obs, deterministic=self.deterministic)[0]
+
+
 def ppo_policy(model_path: Path, stats: Path | None, env_id: str, env_kwargs: dict[str, Any],
-               deterministic: bool = True) -> Policy:
-    """``obs → action`` of a saved PPO model, normalising observations with the run's frozen stats."""
-    from stable_baselines3 import PPO
+               deterministic: bool = True, frame_stack: int | None = None) -> PPOPolicy:
+    """``obs → action`` of a saved PPO model (:class:`PPOPolicy`)."""
+    return PPOPolicy(model_path, stats, env_id, env_kwargs, deterministic, frame_stack)
 
-    model = PPO.load(str(model_path), device="cpu")
-    norm = common.load_obs_normalizer(stats, env_id, env_kwargs)
 
-    def act(obs: np.ndarray) -> np.ndarray:
-        if norm is not None:
-            obs = norm.normalize_obs(obs)
-        return model.predict(obs, deterministic=deterministic)[0]
+def run_frame_stack(config: dict[str, Any]) -> int | None:
+    """The ``frame_stack`` a run trained with (its args.json), ``None`` for none."""
+    return common.frame_stack_of(config.get("hyperparams", {}).get("frame_stack"))
 
-    return act
+
+def reset_policy(policy) -> None:
+    """Call ``policy.reset()`` if it has one (at an episode start, after ``env.reset``)."""
+    reset = getattr(policy, "reset", None)
+    if reset is not None:
+        reset()
 
 
 def run_episodes(env: gym.Env, make_policy: Callable[[gym.Env, int], Policy], seeds: list[int],
@@ -64,6 +95,7 @@ def run_episodes(env: gym.Env, make_policy: Callable[[gym.Env, int], Policy], se
         options = None if variations is None else {"variation": int(variations[i])}
         obs, info = env.reset(seed=seed, options=options)
         policy = make_policy(env, seed)
+        reset_policy(policy)
         total, length, done = 0.0, 0, False
         while not done:
             obs, reward, terminated, truncated, info = env.step(policy(obs))
@@ -234,7 +266,8 @@ def evaluate(argv: list[str] | None = None) -> dict[str, Any]:
     summaries = []
     for path, run in zip(args.runs, runs):
         model, stats = common.model_and_stats(path, args.model)
-        policy = ppo_policy(model, stats, env_id, env_kwargs, deterministic=not args.stochastic)
+        policy = ppo_policy(model, stats, env_id, env_kwargs, deterministic=not args.stochastic,
+                            frame_stack=run_frame_stack(common.read_run_args(run)))
         eps = run_episodes(env, lambda e, s: policy, seeds)
         summary = summarize_episodes(eps)
         summaries.append(summary)
@@ -285,10 +318,11 @@ def _evaluate_splits(args, argv, report) -> dict[str, Any]:
     else:
         env_id, base_kwargs = args.env, common.parse_kwargs(args.env_kwargs)
     policies: dict[str, Callable[[gym.Env, int], Policy]] = {}
-    for path, run in zip(args.runs, runs):
+    for path, run, config in zip(args.runs, runs, configs):
         model, stats = common.model_and_stats(path, args.model)
-        policies[f"PPO {run.name}"] = (lambda m, st: lambda e, s: ppo_policy(
-            m, st, env_id, {**base_kwargs, "variations": "train"}, deterministic=not args.stochastic))(model, stats)
+        policies[f"PPO {run.name}"] = (lambda m, st, fs: lambda e, s: ppo_policy(
+            m, st, env_id, {**base_kwargs, "variations": "train"}, deterministic=not args.stochastic,
+            frame_stack=fs))(model, stats, run_frame_stack(config))
     policies.update(baseline_policies(args.baselines))
     results: dict[str, Any] = {"env": env_id, "env_kwargs": base_kwargs, "splits": {}, "policies": {}}
     rows = []

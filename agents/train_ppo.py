@@ -12,6 +12,9 @@ Examples::
     python -m agents.train_ppo --total-timesteps 200000 --run-name quickstart
     python -m agents.train_ppo --env-kwargs rows=6 cols=6 --total-timesteps 2000 --n-envs 2
     python -m agents.train_ppo --resume runs/quickstart --total-timesteps 400000
+    # pixels: depth images, CnnPolicy, 2 stacked frames (agents/hyperparams/ppo_pixels.yml, docs/training.md)
+    python -m agents.train_ppo --env ClothDrag-v1 --conf agents/hyperparams/ppo_pixels.yml \
+        --env-kwargs obs_mode=depth image_size=[64,64] --time-limit 30
 """
 
 from __future__ import annotations
@@ -267,6 +270,7 @@ def train(argv: list[str] | None = None) -> Path:
     train_eval_env = common.make_vec_env(env_id, 1, env_kwargs, vec=eval_vec) if args.eval_train else None
     norm = script["normalize"]
     gamma = float(ppo_kwargs.get("gamma", 0.99))
+    common.check_normalize(venv.observation_space, norm)
     if norm is not None:
         if resume_model is not None:
             if resume_stats is None:
@@ -277,12 +281,22 @@ def train(argv: list[str] | None = None) -> Path:
             venv = VecNormalize(venv, gamma=gamma, **norm)
             if init_stats is not None:  # the observations mean the same; the reward may not: fresh stats
                 with open(init_stats, "rb") as f:
-                    venv.obs_rms = pickle.load(f).obs_rms  # what VecNormalize.load unpickles
+                    old_norm = pickle.load(f)  # what VecNormalize.load unpickles
+                if getattr(old_norm, "norm_obs", False) != venv.norm_obs:
+                    raise ValueError(f"--init-from {args.init_from!r}: its norm_obs={old_norm.norm_obs} differs "
+                                     f"from this run's normalize norm_obs={venv.norm_obs}")
+                if venv.norm_obs:  # no observation statistics without norm_obs (e.g. images)
+                    venv.obs_rms = old_norm.obs_rms
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False, gamma=gamma,
                                 **{k: v for k, v in norm.items() if k != "norm_reward"})
         if train_eval_env is not None:
             train_eval_env = VecNormalize(train_eval_env, training=False, norm_reward=False, gamma=gamma,
                                           **{k: v for k, v in norm.items() if k != "norm_reward"})
+    # The zoo's order: VecNormalize, then VecFrameStack (frame_stack), then VecTransposeImage (images).
+    venv = common.wrap_observations(venv, script["frame_stack"])
+    eval_env = common.wrap_observations(eval_env, script["frame_stack"])
+    if train_eval_env is not None:
+        train_eval_env = common.wrap_observations(train_eval_env, script["frame_stack"])
     eval_env.seed(args.seed + 10_000)  # evaluation episodes differ from training episodes
     if train_eval_env is not None:
         train_eval_env.seed(args.seed + 20_000)
@@ -306,6 +320,7 @@ def train(argv: list[str] | None = None) -> Path:
     previous_args = common.read_run_args(run) if resume_model is not None else None
     with open(run / common.ARGS_FILE, "w") as f:
         json.dump({**settings, "seed": args.seed, "vec": args.vec, "n_envs": n_envs, "total_timesteps": total,
+                   "frame_stack": script["frame_stack"],
                    "conf": args.conf, "argv": sys.argv if argv is None else ["agents.train_ppo", *argv],
                    "resumed_from": None if resume_model is None else str(resume_model),
                    "initialised_from": None if init_model is None else str(init_model),
@@ -353,8 +368,8 @@ def train(argv: list[str] | None = None) -> Path:
         interrupted = True
     wall = time.perf_counter() - t0
     model.save(run / common.MODEL_FILE)
-    if isinstance(model.get_env(), VecNormalize):
-        model.get_env().save(str(run / common.VECNORM_FILE))
+    if model.get_vec_normalize_env() is not None:  # under VecFrameStack / VecTransposeImage, if any
+        model.get_vec_normalize_env().save(str(run / common.VECNORM_FILE))
     steps = model.num_timesteps - start_steps
     stats = {"timesteps": int(model.num_timesteps), "session_timesteps": int(steps), "wall_time_s": round(wall, 2),
              "env_steps_per_s": round(steps / wall, 1) if wall > 0 else None, "n_envs": n_envs, "vec": args.vec,
