@@ -42,8 +42,12 @@ def test_frame_stack_key_is_read_and_checked(tmp_path):
         common.load_hyperparams("Pendulum-v1", _write_entry(tmp_path / "w.yml", env_wrapper="x.Y"))
 
 
-def test_images_are_not_obs_normalised():
+def test_images_are_not_obs_normalised(tmp_path):
     from gymnasium import spaces
+
+    with pytest.raises(ValueError, match="normalize: norm_obs=True would normalise the image observation"):
+        train_ppo.train(["--env", "ClothDrag-v1", "--conf", str(PIXELS), "--env-kwargs", json.dumps(ENV),
+                         "--n-envs", "1", "--params", "normalize=true", "--log-dir", str(tmp_path)])
 
     image = spaces.Box(0, 255, (64, 64, 1), np.uint8)
     for norm in ({}, {"norm_obs": True, "norm_reward": True}):
