@@ -61,7 +61,7 @@ _KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _RESERVED = {"seed": "--seeds", "n_timesteps": "--total-timesteps", "env": "--env", "device": None,
              "tensorboard_log": None, "verbose": None, "_init_setup_model": None}
 # Zoo-entry keys read by train_ppo (agents/common.py) on top of PPO's constructor arguments.
-_SCRIPT_KEYS = ("n_envs", "policy", "normalize", "normalize_kwargs", "policy_kwargs")
+_SCRIPT_KEYS = ("n_envs", "policy", "normalize", "normalize_kwargs", "frame_stack", "policy_kwargs")
 # Reported by every finished trial; the table, CSV and plot read these names.
 METRICS = ("drape_score", "success_rate", "tear_rate", "return", "env_steps", "wall_time_s", "env_steps_per_s")
 

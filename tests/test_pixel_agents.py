@@ -38,6 +38,11 @@ def test_frame_stack_key_is_read_and_checked(tmp_path):
             common.split_hyperparams(entry)
     with pytest.raises(ValueError, match="frame_stack"):  # the same from the command line
         train_ppo.train(["--env", "Pendulum-v1", "--params", "frame_stack=0", "--log-dir", str(tmp_path)])
+    from agents import sweep
+
+    sweep.check_hyperparams({"frame_stack": ["1", "2"]}, {}, n_envs_flag=False)  # a sweepable key
+    with pytest.raises(ValueError, match="frame_stack"):
+        sweep.check_hyperparams({"frame_stack": ["0"]}, {}, n_envs_flag=False)
     with pytest.raises(ValueError, match="not supported"):  # the other zoo keys are still refused
         common.load_hyperparams("Pendulum-v1", _write_entry(tmp_path / "w.yml", env_wrapper="x.Y"))
 
