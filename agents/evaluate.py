@@ -53,7 +53,12 @@ class PPOPolicy:
         self.deterministic = deterministic
         self.stacker = None
         if frame_stack is not None:
-            space = gym.make(env_id, **env_kwargs).observation_space if self.norm is None else self.norm.observation_space
+            if self.norm is not None:
+                space = self.norm.observation_space  # the env's: VecNormalize sits below the stack
+            else:
+                env = gym.make(env_id, **env_kwargs)
+                space = env.observation_space
+                env.close()
             self.stacker = common.FrameStacker(frame_stack, space)
 
     def reset(self) -> None:
