@@ -7,8 +7,11 @@ medians. A configuration is env kwargs plus, optionally, another checkout of the
 NAME=PATH``: a ``git worktree`` of an earlier commit, imported in place of this one), which is
 how a code change with no switch (compiled task evaluation) is measured against the code before it.
 
-Each row also gives the drape error of the configuration's target drape against a fine reference
-(the same scripted episode at ``--fine-substeps`` substeps, float64), mean and max over particles.
+Each row also gives the configuration's target drape (the scripted episode): its largest spring
+strain, whether that episode tore a spring, and its error against a fine reference (the same
+episode with semi-implicit Euler in float64 at ``--fine-substeps`` substeps, or more if its
+stability needs them), mean and max over particles. The same command with ``--configs`` makes the
+stiff-cloth table (integrators and stiffness as env kwargs).
 
     python -m cloth_env.bench.levers --quick
     python -m cloth_env.bench.levers --tree before=/path/to/old/checkout --md docs/results/levers.md
@@ -44,6 +47,7 @@ def _worker(env_id: str, kwargs: dict, num_envs: int, steps: int, fine_substeps:
     import warnings
 
     warnings.filterwarnings("ignore", category=DeprecationWarning)
+    warnings.filterwarnings("ignore", message=".*springs tore", category=UserWarning)
     import gymnasium as gym
 
     import cloth_env  # noqa: F401
@@ -58,15 +62,21 @@ def _worker(env_id: str, kwargs: dict, num_envs: int, steps: int, fine_substeps:
         venv.step(a)
     u = venv.unwrapped
     cfg = u.cfg
-    drape = task.reference_drape(cfg)
-    fine = {**cfg.to_dict(), "substeps": fine_substeps}
-    if "dtype" in fine:
-        fine["dtype"] = "float64"
-    fine_cfg = task.TaskConfig(**fine)
-    fine = task.reference_drape(fine_cfg)
-    err = np.linalg.norm(drape - fine, axis=-1)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        drape = task.reference_drape(cfg)
+    torn = any("springs tore" in str(w.message) for w in caught)
+    fine = {**cfg.to_dict(), "integrator": "semi_implicit", "substeps": None,
+            **({"dtype": "float64"} if "dtype" in cfg.to_dict() else {})}
+    need = task.make_solver(task.TaskConfig(**fine)).substeps
+    fine_cfg = task.TaskConfig(**{**fine, "substeps": max(fine_substeps, 2 * need)})
+    ref = task.reference_drape(fine_cfg)
+    err = np.linalg.norm(drape - ref, axis=-1)
+    m = u.model
+    length = np.linalg.norm(drape[m.springs[:, 1]] - drape[m.springs[:, 0]], axis=-1)
     info = dict(substeps=int(u.solver.substeps), drape_err_mean_mm=1e3 * float(err.mean()),
-                drape_err_max_mm=1e3 * float(err.max()))
+                drape_err_max_mm=1e3 * float(err.max()), fine_substeps=int(fine_cfg.substeps),
+                strain=float(np.max(length / m.rest_length - 1.0)), torn=torn)
     print(json.dumps(info), flush=True)
     for line in sys.stdin:
         if line.strip() == "quit":
@@ -150,14 +160,16 @@ def main(argv=None) -> None:
     base = args.num_envs * args.steps / float(np.median(procs[0].times))
     print(f"{args.env_id}, native vector env, {args.num_envs} envs, uniform random actions; "
           f"{args.repeats} interleaved repeats of {args.steps} steps per configuration, medians; "
-          f"drape error: target drape against the same episode at {args.fine_substeps} substeps.\n")
+          "target drape: the scripted episode; its error against the same episode with semi-implicit "
+          f"Euler (float64) at ≥ {args.fine_substeps} substeps.\n")
     print(f"| configuration | env kwargs | substeps | env-steps/s | vs {procs[0].label} | "
-          "drape error mean / max (mm) |")
-    print("|---|---|---|---|---|---|")
+          "target: max strain | target: tore? | drape error mean / max (mm) |")
+    print("|---|---|---|---|---|---|---|---|")
     for p, (label, tree, kw) in zip(procs, configs):
         rate = args.num_envs * args.steps / float(np.median(p.times))
         kws = ", ".join(f"{k}={v!r}" for k, v in kw.items()) or "—"
         print(f"| {label} | {kws} | {p.info['substeps']} | {rate:,.0f} | {rate / base:.2f}× | "
+              f"{100 * p.info['strain']:.1f} % | {'yes' if p.info['torn'] else 'no'} | "
               f"{p.info['drape_err_mean_mm']:.2f} / {p.info['drape_err_max_mm']:.2f} |")
     run.finish(args.md)
 
