@@ -174,3 +174,52 @@ def control_step(scene, x, v, alive, dt, substeps, handle_velocity=(0.0, 0.0, 0.
         x, v, alive = substep(x, v, alive, m, h, scene.gravity, scene.drag, w, scene.colliders,
                               max_force, max_strain)
     return x, v, alive, int(round(n_alive - alive.sum()))
+
+
+# -- task metrics (cloth_env.envs.task before its compiled kernels, kept verbatim) ----------------
+def task_sphere_coverage(x, center, radius, margin, directions, cell_deg=12.0):
+    d = x - np.asarray(center)[..., None, :]
+    dist = np.linalg.norm(d, axis=-1)
+    u = d / np.maximum(dist, 1e-12)[..., None]
+    near = dist < np.asarray(radius)[..., None] + margin
+    hit = ((u @ directions.T) > math.cos(math.radians(cell_deg))) & near[..., None]
+    return hit.any(axis=-2).mean(axis=-1)
+
+
+def task_mean_distance(x, reference):
+    return np.linalg.norm(x - reference, axis=-1).mean(axis=-1)
+
+
+def task_max_strain(x, alive, springs, rest):
+    d = x[..., springs[:, 1], :] - x[..., springs[:, 0], :]
+    return np.max((np.linalg.norm(d, axis=-1) / rest - 1.0) * alive, axis=-1)
+
+
+def task_is_destroyed(torn_total, alive, handle_mask, cfg):
+    n = handle_mask.size
+    detached = ~np.any((alive[..., handle_mask] > 0.5), axis=-1)
+    return (np.asarray(torn_total) > cfg.destroy_fraction * n) | detached
+
+
+def task_evaluate(x, alive, torn_step, torn_total, cfg, reference, springs, rest, handle_mask,
+                  directions, prev_distance=None, sphere_center=None, sphere_radius=None):
+    """``task.evaluate`` as it was in NumPy (its scalar reward terms are still task's)."""
+    from cloth_env.envs import task
+
+    dist = task_mean_distance(x, reference)
+    score = task.drape_score(dist, cfg)
+    terms = task.reward_terms(dist, torn_step, cfg, prev_distance)
+    destroyed = task_is_destroyed(torn_total, alive, handle_mask, cfg)
+    out = {
+        "drape_distance": dist,
+        "drape_score": score,
+        "coverage": task_sphere_coverage(x, cfg.sphere_center if sphere_center is None else sphere_center,
+                                         cfg.sphere_radius if sphere_radius is None else sphere_radius,
+                                         0.75 * cfg.size / (cfg.cols - 1), directions),
+        "max_strain": task_max_strain(x, alive, springs, rest),
+        "destroyed": destroyed,
+        "is_success": (dist <= cfg.success_distance) & ~destroyed,
+        **terms,
+    }
+    out["reward"] = terms["reward_drape"] + terms["reward_tear"]
+    return out

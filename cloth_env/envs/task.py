@@ -32,6 +32,7 @@ from ..sim import (INTEGRATORS, Control, Plane, Scene, Solver, Sphere, SpringFam
                    Wind, build_grid_cloth)
 from ..sim import _validate as check
 from ..sim.state import ClothState
+from . import _task_kernels as _kernels
 
 SETTLE_STEPS = 20  # control steps from the flat rest shape to the sagged start shape (1 s)
 OFFSET_STEPS = 5  # control steps that move the handle to its randomised start offset
@@ -380,13 +381,45 @@ def cap_directions(n: int = CAP_DIRECTIONS, cap_deg: float = 60.0) -> np.ndarray
     return np.stack([s * np.cos(phi), s * np.sin(phi), cz], axis=1)
 
 
-def sphere_coverage(x: np.ndarray, center, radius, margin: float, directions: np.ndarray,
-                    cell_deg: float = 12.0) -> np.ndarray:
-    """Fraction of the upper cap (60° around +z) covered by cloth, in [0, 1], shape (...).
+def _float_array(name: str, a, tail: tuple) -> np.ndarray:
+    """``a`` as float64 with trailing shape ``tail`` (None: any size there), else ValueError: the
+    kernels index without bounds checks, so shapes are checked here."""
+    a = np.asarray(a, dtype=np.float64)
+    end = a.shape[a.ndim - len(tail):] if a.ndim >= len(tail) else None
+    if end is None or any(t is not None and e != t for e, t in zip(end, tail)):
+        want = ", ".join("n" if t is None else str(t) for t in tail)
+        raise ValueError(f"{name} must have trailing shape ({want}), got {a.shape}")
+    return a
 
-    A cap direction counts as covered when some particle lies within ``margin`` of the sphere
-    surface and within ``cell_deg`` of that direction seen from the centre. ``center`` (3,) or
-    (..., 3) and ``radius`` scalar or (...,) may differ per cloth (scene variations)."""
+
+def _per_cloth(name: str, a: np.ndarray, lead: tuple, tail: tuple) -> np.ndarray:
+    """``a`` (tail or lead + tail, or broadcastable) as a C-contiguous (1 or L, *tail) array: one
+    row shared by every cloth or one per cloth, without a copy in the common cases."""
+    if a.shape == tail:
+        return np.ascontiguousarray(a).reshape(1, *tail)
+    if a.shape == lead + tail and a.flags.c_contiguous:  # the vector env's arrays
+        return a.reshape(-1, *tail)
+    try:
+        b = np.broadcast_to(a, lead + tail)
+    except ValueError:
+        raise ValueError(f"{name} of shape {a.shape} does not broadcast to {lead + tail}") from None
+    return np.ascontiguousarray(b).reshape(-1, *tail)
+
+
+def _springs(springs, rest, n: int) -> tuple[np.ndarray, np.ndarray]:
+    springs = np.ascontiguousarray(springs, dtype=np.int64)
+    if springs.ndim != 2 or springs.shape[1] != 2:
+        raise ValueError(f"springs must have shape (S, 2), got {springs.shape}")
+    if springs.size and (springs.min() < 0 or springs.max() >= n):
+        raise ValueError(f"springs must index particles in [0, {n - 1}]")
+    rest = np.ascontiguousarray(rest, dtype=np.float64)
+    if rest.shape != springs.shape[:1]:
+        raise ValueError(f"rest must have shape ({springs.shape[0]},), got {rest.shape}")
+    return springs, rest
+
+
+def _coverage_numpy(x, center, radius, margin, directions, cell_deg):
+    # The reference formula; the kernel defers to it where BLAS's rounding of the dot decides.
     d = x - np.asarray(center)[..., None, :]
     dist = np.linalg.norm(d, axis=-1)
     u = d / np.maximum(dist, 1e-12)[..., None]
@@ -395,9 +428,55 @@ def sphere_coverage(x: np.ndarray, center, radius, margin: float, directions: np
     return hit.any(axis=-2).mean(axis=-1)
 
 
+def _coverage_args(x, center, radius, margin, directions, cell_deg):
+    """(x (L, N, 3), centers (1|L, 3), radii (1|L,), reach = radii + margin, directions, cos of
+    the cell, lead shape) for the kernels."""
+    x = _float_array("x", x, (None, 3))
+    directions = np.ascontiguousarray(_float_array("directions", directions, (None, 3)))
+    if directions.ndim != 2:
+        raise ValueError(f"directions must have shape (M, 3), got {directions.shape}")
+    center = _float_array("center", center, (3,))
+    radius = np.asarray(radius, dtype=np.float64)
+    lead = np.broadcast_shapes(x.shape[:-2], center.shape[:-1], radius.shape)
+    xs = np.ascontiguousarray(np.broadcast_to(x, lead + x.shape[-2:])).reshape(-1, *x.shape[-2:])
+    radii = _per_cloth("radius", radius, lead, ())
+    return (xs, _per_cloth("center", center, lead, (3,)), radii, radii + margin, directions,
+            math.cos(math.radians(cell_deg)), lead)
+
+
+def _fix_ambiguous(out, ambiguous, xs, centers, radii, margin, directions, cell_deg) -> None:
+    """Cloths where a dot product lay within rounding of the cell threshold: NumPy decides, so the
+    coverage is the reference formula's exactly (rare: a measure-zero set of states)."""
+    for b in np.flatnonzero(ambiguous):
+        out[b] = _coverage_numpy(xs[b], centers[b if len(centers) > 1 else 0],
+                                 radii[b if len(radii) > 1 else 0], margin, directions, cell_deg)
+
+
+def sphere_coverage(x: np.ndarray, center, radius, margin: float, directions: np.ndarray,
+                    cell_deg: float = 12.0) -> np.ndarray:
+    """Fraction of the upper cap (60° around +z) covered by cloth, in [0, 1], shape (...).
+
+    A cap direction counts as covered when some particle lies within ``margin`` of the sphere
+    surface and within ``cell_deg`` of that direction seen from the centre. ``center`` (3,) or
+    (..., 3) and ``radius`` scalar or (...,) may differ per cloth (scene variations)."""
+    xs, centers, radii, reach, dirs, cos_cell, lead = _coverage_args(x, center, radius, margin,
+                                                                     directions, cell_deg)
+    out = np.empty(xs.shape[0])
+    ambiguous = np.zeros(xs.shape[0], dtype=np.bool_)
+    _kernels.sphere_coverage(xs, centers, reach, dirs, cos_cell, out, ambiguous)
+    _fix_ambiguous(out, ambiguous, xs, centers, radii, margin, dirs, cell_deg)
+    return out.reshape(lead)
+
+
 def mean_distance(x: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """Mean over particles of |x_p - x_ref_p| (m), shape (...)."""
-    return np.linalg.norm(x - reference, axis=-1).mean(axis=-1)
+    x = _float_array("x", x, (None, 3))
+    reference = _float_array("reference", reference, x.shape[-2:])
+    lead = np.broadcast_shapes(x.shape[:-2], reference.shape[:-2])
+    xs = np.ascontiguousarray(np.broadcast_to(x, lead + x.shape[-2:])).reshape(-1, *x.shape[-2:])
+    out = np.empty(xs.shape[0])
+    _kernels.mean_distance(xs, _per_cloth("reference", reference, lead, x.shape[-2:]), out)
+    return out.reshape(lead)
 
 
 def drape_score(distance: np.ndarray, cfg: TaskConfig) -> np.ndarray:
@@ -407,8 +486,15 @@ def drape_score(distance: np.ndarray, cfg: TaskConfig) -> np.ndarray:
 
 def max_strain(x: np.ndarray, alive: np.ndarray, springs: np.ndarray, rest: np.ndarray) -> np.ndarray:
     """Largest (|d| - L0)/L0 over alive springs, shape (...)."""
-    d = x[..., springs[:, 1], :] - x[..., springs[:, 0], :]
-    return np.max((np.linalg.norm(d, axis=-1) / rest - 1.0) * alive, axis=-1)
+    x = _float_array("x", x, (None, 3))
+    springs, rest = _springs(springs, rest, x.shape[-2])
+    alive = _float_array("alive", alive, rest.shape)
+    lead = np.broadcast_shapes(x.shape[:-2], alive.shape[:-1])
+    xs = np.ascontiguousarray(np.broadcast_to(x, lead + x.shape[-2:])).reshape(-1, *x.shape[-2:])
+    al = np.ascontiguousarray(np.broadcast_to(alive, lead + rest.shape)).reshape(-1, rest.size)
+    out = np.empty(xs.shape[0])
+    _kernels.max_strain(xs, al, springs, rest, out)
+    return out.reshape(lead)
 
 
 def handle_springs(springs: np.ndarray, handle: int) -> np.ndarray:
@@ -518,17 +604,44 @@ def evaluate(x: np.ndarray, alive: np.ndarray, torn_step: np.ndarray, torn_total
     ``prev_distance``: the drape distance before the step (progress rewards), None at reset.
     ``sphere_center`` (..., 3) / ``sphere_radius`` (...): per-cloth spheres (scene variations);
     default the configuration's."""
-    dist = mean_distance(x, reference)
+    x = _float_array("x", x, (None, 3))
+    n_p = x.shape[-2]
+    springs, rest = _springs(springs, rest, n_p)
+    alive = _float_array("alive", alive, rest.shape)
+    reference = _float_array("reference", reference, x.shape[-2:])
+    handle_mask = np.asarray(handle_mask, dtype=bool)
+    if handle_mask.shape != rest.shape:
+        raise ValueError(f"handle_mask must have shape {rest.shape}, got {handle_mask.shape}")
+    center = _float_array("sphere_center", cfg.sphere_center if sphere_center is None else sphere_center, (3,))
+    radius = np.asarray(cfg.sphere_radius if sphere_radius is None else sphere_radius, dtype=np.float64)
+    directions = np.ascontiguousarray(_float_array("directions", directions, (None, 3)))
+    if directions.ndim != 2:
+        raise ValueError(f"directions must have shape (M, 3), got {directions.shape}")
+    lead = np.broadcast_shapes(x.shape[:-2], reference.shape[:-2], alive.shape[:-1], center.shape[:-1],
+                               radius.shape)
+    xs = _per_cloth("x", x, lead, x.shape[-2:])
+    if xs.shape[0] != math.prod(lead):  # one x, several references or spheres: a copy per cloth
+        xs = np.ascontiguousarray(np.broadcast_to(xs, (math.prod(lead), *x.shape[-2:])))
+    margin = 0.75 * cfg.size / (cfg.cols - 1)
+    centers, radii = _per_cloth("sphere_center", center, lead, (3,)), _per_cloth("sphere_radius", radius, lead, ())
+    k = xs.shape[0]
+    dist, coverage, strain = np.empty(k), np.empty(k), np.empty(k)
+    detached, ambiguous = np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.bool_)
+    # One compiled pass over every cloth (the NumPy formulas, bit for bit; see _task_kernels).
+    _kernels.evaluate(xs, _per_cloth("reference", reference, lead, x.shape[-2:]),
+                      _per_cloth("alive", alive, lead, rest.shape), springs, rest,
+                      np.flatnonzero(handle_mask), centers, radii + margin, directions,
+                      math.cos(math.radians(12.0)), dist, coverage, strain, detached, ambiguous)
+    _fix_ambiguous(coverage, ambiguous, xs, centers, radii, margin, directions, 12.0)
+    dist, coverage, strain, detached = (a.reshape(lead) for a in (dist, coverage, strain, detached))
     score = drape_score(dist, cfg)
     terms = reward_terms(dist, torn_step, cfg, prev_distance)
-    destroyed = is_destroyed(torn_total, alive, handle_mask, cfg)
+    destroyed = (np.asarray(torn_total) > cfg.destroy_fraction * handle_mask.size) | detached
     out = {
         "drape_distance": dist,
         "drape_score": score,
-        "coverage": sphere_coverage(x, cfg.sphere_center if sphere_center is None else sphere_center,
-                                    cfg.sphere_radius if sphere_radius is None else sphere_radius,
-                                    0.75 * cfg.size / (cfg.cols - 1), directions),
-        "max_strain": max_strain(x, alive, springs, rest),
+        "coverage": coverage,
+        "max_strain": strain,
         "destroyed": destroyed,
         "is_success": (dist <= cfg.success_distance) & ~destroyed,
         **terms,

@@ -1,0 +1,201 @@
+"""Compiled task metrics of ClothDrag: one serial call over every cloth of a batch.
+
+:mod:`cloth_env.envs.task` validates and shapes the arguments; these kernels do the per-particle
+and per-spring work that NumPy did with ~20 temporaries per step. They reproduce the NumPy
+formulas bit for bit (tests/test_task_kernels.py checks them against tests/naive.py):
+
+* norms as ``sqrt((a0² + a1²) + a2²)`` (``np.linalg.norm(axis=-1)``: ``add.reduce`` over 3);
+* the mean over particles with NumPy's pairwise summation (``_pairwise_sum`` copies its order);
+* coverage compares a dot product with a threshold. NumPy took it from BLAS (FMA, its own
+  order), so a dot within ``AMBIGUOUS`` of the threshold flags the cloth and the caller redoes
+  that cloth with the NumPy formula: the booleans, hence the coverage, stay NumPy's exactly.
+
+Serial on purpose: a batch of 16 cloths is ~0.1 ms of work, about what a parallel region costs
+when the two cores are busy with the physics of other processes. Every parameter is an
+argument (``cache=True`` freezes globals).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..sim._jit import njit, njit_inline
+
+AMBIGUOUS = 1e-9  # |dot - cos(cell)| below this: BLAS's rounding could decide (error ~1e-16)
+_PW_BLOCKSIZE = 128  # NumPy's pairwise-summation block (numpy/_core/src/umath/loops_utils.h.src)
+
+
+@njit_inline
+def _norm3(a0, a1, a2):
+    return math.sqrt((a0 * a0 + a1 * a1) + a2 * a2)
+
+
+@njit_inline
+def _block_sum(a, lo, n):
+    """NumPy's leaf of ≤ 128 values: a plain loop below 8, else 8 accumulators combined as a tree."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    end = n - n % 8
+    while i < end:
+        j = lo + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit
+def _pairwise_sum(a, n, stack):
+    """Sum of ``a[:n]`` in NumPy's order: halves (rounded down to a multiple of 8) above 128
+    values, summed left + right. Iterative on ``stack`` ((64, 3) int64): a recursive function
+    does not survive Numba's on-disk cache."""
+    if n <= _PW_BLOCKSIZE:
+        return _block_sum(a, 0, n)
+    vals = np.empty(stack.shape[0])
+    top = 0
+    stack[0, 0], stack[0, 1], stack[0, 2] = 0, n, 0  # (first index, count, phase)
+    while True:
+        m = stack[top, 1]
+        if m > _PW_BLOCKSIZE:  # descend into the left half
+            stack[top, 2] = 1
+            half = m // 2
+            half -= half % 8
+            top += 1
+            stack[top, 0], stack[top, 1], stack[top, 2] = stack[top - 1, 0], half, 0
+            continue
+        v = _block_sum(a, stack[top, 0], m)
+        while True:  # hand v to the parents: a finished left half starts its right half
+            top -= 1
+            if top < 0:
+                return v
+            if stack[top, 2] == 1:
+                vals[top] = v
+                stack[top, 2] = 2
+                half = stack[top, 1] // 2
+                half -= half % 8
+                top += 1
+                stack[top, 0] = stack[top - 1, 0] + half
+                stack[top, 1] = stack[top - 1, 1] - half
+                stack[top, 2] = 0
+                break
+            v = vals[top] + v
+
+
+@njit_inline
+def _distance(x, ref, b, rb, scratch, stack):
+    """Mean over particles of |x[b, p] - ref[rb, p]| (``add.reduce`` starts from its identity 0)."""
+    n = x.shape[1]
+    for p in range(n):
+        scratch[p] = _norm3(x[b, p, 0] - ref[rb, p, 0], x[b, p, 1] - ref[rb, p, 1],
+                            x[b, p, 2] - ref[rb, p, 2])
+    return (0.0 + _pairwise_sum(scratch, n, stack)) / n
+
+
+@njit_inline
+def _strain(x, alive, b, springs, rest):
+    """Largest (|d|/L0 - 1)·alive over springs (S, 2); NaN if any is NaN (as ``np.max``)."""
+    best = -np.inf
+    for s in range(springs.shape[0]):
+        i, j = springs[s, 0], springs[s, 1]
+        e = (_norm3(x[b, j, 0] - x[b, i, 0], x[b, j, 1] - x[b, i, 1], x[b, j, 2] - x[b, i, 2])
+             / rest[s] - 1.0) * alive[b, s]
+        if e > best or math.isnan(e):
+            best = e
+            if math.isnan(e):
+                break
+    return best
+
+
+@njit_inline
+def _coverage(x, b, cx, cy, cz, reach, dirs, cos_cell, covered):
+    """(fraction of ``dirs`` within the cell of a particle near the sphere, ambiguous?)."""
+    n, m = x.shape[1], dirs.shape[0]
+    covered[:] = False
+    ambiguous = False
+    for p in range(n):
+        dx, dy, dz = x[b, p, 0] - cx, x[b, p, 1] - cy, x[b, p, 2] - cz
+        dist = _norm3(dx, dy, dz)
+        if not dist < reach:
+            continue
+        inv = max(dist, 1e-12)
+        ux, uy, uz = dx / inv, dy / inv, dz / inv
+        for k in range(m):
+            dot = (ux * dirs[k, 0] + uy * dirs[k, 1]) + uz * dirs[k, 2]
+            if dot > cos_cell:
+                covered[k] = True
+            if abs(dot - cos_cell) <= AMBIGUOUS:
+                ambiguous = True
+    count = 0
+    for k in range(m):
+        count += covered[k]
+    return count / m, ambiguous
+
+
+@njit
+def mean_distance(x, ref, out):
+    """``out[b]`` = mean distance of cloth ``b`` of ``x`` (B, N, 3) to ``ref`` (1 or B, N, 3)."""
+    scratch = np.empty(x.shape[1])
+    stack = np.empty((64, 3), dtype=np.int64)
+    for b in range(x.shape[0]):
+        out[b] = _distance(x, ref, b, b if ref.shape[0] > 1 else 0, scratch, stack)
+
+
+@njit
+def max_strain(x, alive, springs, rest, out):
+    """``out[b]`` = largest strain of the alive springs of cloth ``b``; ``alive`` (B, S)."""
+    for b in range(x.shape[0]):
+        out[b] = _strain(x, alive, b, springs, rest)
+
+
+@njit
+def sphere_coverage(x, centers, reach, dirs, cos_cell, out, ambiguous):
+    """``out[b]`` = covered fraction of ``dirs`` (M, 3) for cloth ``b``; ``centers`` (1 or B, 3),
+    ``reach`` (1 or B,) = radius + margin; ``ambiguous[b]``: redo ``b`` in NumPy."""
+    covered = np.zeros(dirs.shape[0], dtype=np.bool_)
+    for b in range(x.shape[0]):
+        c = b if centers.shape[0] > 1 else 0
+        r = b if reach.shape[0] > 1 else 0
+        out[b], ambiguous[b] = _coverage(x, b, centers[c, 0], centers[c, 1], centers[c, 2], reach[r],
+                                         dirs, cos_cell, covered)
+
+
+@njit
+def evaluate(x, ref, alive, springs, rest, handle_springs, centers, reach, dirs, cos_cell,
+             distance, coverage, strain, detached, ambiguous):
+    """Every per-particle and per-spring metric of a step in one pass over the cloths: drape
+    distance, sphere coverage, largest strain and whether every handle spring is torn
+    (``handle_springs``: their indices)."""
+    scratch = np.empty(x.shape[1])
+    stack = np.empty((64, 3), dtype=np.int64)
+    covered = np.zeros(dirs.shape[0], dtype=np.bool_)
+    for b in range(x.shape[0]):
+        distance[b] = _distance(x, ref, b, b if ref.shape[0] > 1 else 0, scratch, stack)
+        c = b if centers.shape[0] > 1 else 0
+        r = b if reach.shape[0] > 1 else 0
+        coverage[b], ambiguous[b] = _coverage(x, b, centers[c, 0], centers[c, 1], centers[c, 2],
+                                              reach[r], dirs, cos_cell, covered)
+        strain[b] = _strain(x, alive, b, springs, rest)
+        held = False
+        for s in handle_springs:
+            if alive[b, s] > 0.5:
+                held = True
+                break
+        detached[b] = not held
