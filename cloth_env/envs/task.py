@@ -304,20 +304,29 @@ def start_state(cfg: TaskConfig, solver: Solver, handle_offset, velocity_noise,
     With a batched ``solver`` (batch B): ``handle_offset`` (B, 3), ``velocity_noise`` (B, N, 3).
     ``settled``: the settled cloth(s) to start from (a scene variation's, batched like the
     solver); default :func:`settled_state` of ``cfg``."""
-    if settled is not None:
-        state = settled.copy()
-    else:
-        state = settled_state(cfg)
-    if solver.batch is not None and state.x.ndim == 2:  # one settled cloth per batch entry
-        b = solver.batch
-        state = ClothState(x=np.repeat(state.x[None], b, 0), v=np.repeat(state.v[None], b, 0),
-                           alive=np.repeat(state.alive[None], b, 0), t=np.zeros(b))
-    state.v += np.asarray(velocity_noise, dtype=np.float64) * (solver.model.inv_mass > 0)[:, None]
-    vel = np.asarray(handle_offset, dtype=np.float64) / (OFFSET_STEPS * cfg.dt)
+    state = start_noisy(cfg, solver.model, velocity_noise, settled, solver.batch)
+    vel = offset_velocity(handle_offset, cfg)
     for _ in range(OFFSET_STEPS):
         solver.step(state, control=Control(handle_velocity=vel))
     state.t[...] = 0.0
     return state
+
+
+def start_noisy(cfg: TaskConfig, model, velocity_noise, settled: ClothState | None = None,
+                batch: int | None = None) -> ClothState:
+    """The first part of :func:`start_state`: the settled cloth(s) with the velocity noise, before
+    the handle moves (the native vector env runs the motion's first step in its batch step)."""
+    state = settled.copy() if settled is not None else settled_state(cfg)
+    if batch is not None and state.x.ndim == 2:  # one settled cloth per batch entry
+        state = ClothState(x=np.repeat(state.x[None], batch, 0), v=np.repeat(state.v[None], batch, 0),
+                           alive=np.repeat(state.alive[None], batch, 0), t=np.zeros(batch))
+    state.v += np.asarray(velocity_noise, dtype=np.float64) * (model.inv_mass > 0)[:, None]
+    return state
+
+
+def offset_velocity(handle_offset, cfg: TaskConfig) -> np.ndarray:
+    """Handle velocity of the start motion: ``handle_offset`` over OFFSET_STEPS control steps."""
+    return np.asarray(handle_offset, dtype=np.float64) / (OFFSET_STEPS * cfg.dt)
 
 
 RESET_OPTIONS = ("handle_offset", "velocity_noise")

@@ -179,29 +179,34 @@ class ClothDragVectorEnv(VectorEnv):
         resetting = self._autoreset.copy()
         stepping = ~resetting
         rows = np.flatnonzero(resetting)
-        start = self._start(rows, {}) if rows.size else None
-        if start is not None:  # finite start states in those rows before the batch step
-            self._write(rows, start[0])
+        idx = offset = None
+        if rows.size:  # autoreset: the start motion's first step runs in this batch step
+            idx, offset, noise = self._draws(rows, {})
+            if idx is not None:  # the new scenes' material before the batch step
+                self._variation[rows] = idx
+                self.solver.set_params(rows, self.variations.cloth_params(idx))
+            self._write(rows, task.start_noisy(cfg, self.model, noise, self._settled(idx), rows.size))
 
-        torn = np.zeros(b, dtype=np.int64)
-        finite = np.ones(b, dtype=bool)
-        if stepping.any():
-            x = self.state.x
-            velocity = task.action_to_velocity(a, x[:, self.model.handle], cfg)
-            velocity[resetting] = 0.0
-            wind = None
-            if self._winds is not None:
-                if cfg.gust_std > 0:
-                    for i in np.flatnonzero(stepping):  # each sub-env draws from its own generator
-                        self._gust[i] = task.gust_step(self._gust[i], self._rngs[i].standard_normal(3), cfg)
-                wind = self._winds + self._gust
-            info = self.solver.step(self.state, control=Control(handle_velocity=velocity, wind=wind))
-            finite = info.finite | resetting
-            torn = np.where(stepping & finite, info.torn, 0)
-            self._steps[stepping] += 1
-            self._torn_total += torn
-        if start is not None:
-            self._restart(rows, *start)  # the reset rows were stepped along: put their start back
+        x = self.state.x
+        velocity = task.action_to_velocity(a, x[:, self.model.handle], cfg)
+        if rows.size:
+            velocity[rows] = task.offset_velocity(offset, cfg)
+        wind = None
+        if self._winds is not None:
+            if cfg.gust_std > 0:
+                for i in np.flatnonzero(stepping):  # each sub-env draws from its own generator
+                    self._gust[i] = task.gust_step(self._gust[i], self._rngs[i].standard_normal(3), cfg)
+            wind = self._winds + self._gust
+            wind[rows] = self.scene.wind.force_density  # the start motion's wind: the scene's mean
+        info = self.solver.step(self.state, control=Control(handle_velocity=velocity, wind=wind))
+        finite = info.finite | resetting
+        torn = np.where(stepping & finite, info.torn, 0)
+        self._steps[stepping] += 1
+        self._torn_total += torn
+        if rows.size:  # the rest of the start motion, then the new episodes begin
+            mid = ClothState(x=self.state.x[rows], v=self.state.v[rows], alive=self.state.alive[rows],
+                             t=np.zeros(rows.size))
+            self._restart(rows, self._motion(idx, mid, offset, task.OFFSET_STEPS - 1), idx, params=False)
 
         unstable = ~finite
         live = stepping & finite
@@ -284,24 +289,36 @@ class ClothDragVectorEnv(VectorEnv):
             self._rngs[i], self._rng_seeds[i] = seeding.np_random()
         return self._rngs[i]
 
-    def _start(self, rows: np.ndarray, options: dict) -> tuple[ClothState, np.ndarray | None]:
-        """Start states of sub-envs ``rows`` and their scene variations (None without): each
-        draws its scene and noise like the single env, then all run the reset motion together on
-        a batch solver (sizes rounded up to a power of two, so at most ~log2(num_envs) solvers
-        exist; the padding rows are discarded)."""
+    def _draws(self, rows: np.ndarray, options: dict):
+        """(variations or None, handle offsets (k, 3), velocity noise (k, N, 3)) of sub-envs
+        ``rows``: each draws its scene and noise from its own generator, like the single env."""
         k = rows.size
-        n = self.model.n_particles
         var = self.variations
         idx = np.zeros(k, dtype=np.int64)
-        draws = []
+        offset = np.zeros((k, 3))
+        noise = np.zeros((k, self.model.n_particles, 3))
         for j, i in enumerate(rows):
             rng = self._rng(i)
             vi, opts = draw(var, rng, options)
             idx[j] = vi or 0
-            draws.append(task.start_noise(rng, self.cfg, opts))
+            offset[j], noise[j] = task.start_noise(rng, self.cfg, opts)
+        return (None if var is None else idx), offset, noise
+
+    def _settled(self, idx: np.ndarray | None) -> ClothState | None:
+        return None if idx is None else self.variations.settled(idx)
+
+    def _motion(self, idx: np.ndarray | None, state: ClothState, offset: np.ndarray,
+                steps: int) -> ClothState:
+        """``steps`` control steps of the start motion of ``state`` (k cloths, scenes ``idx``)
+        on a batch solver (sizes rounded up to a power of two, so at most ~log2(num_envs) solvers
+        exist; the padding rows copy cloth 0 and are discarded); time reset to 0."""
+        k = offset.shape[0]
+        var = self.variations
         size = min(1 << (k - 1).bit_length(), self.num_envs)
+        pad = np.zeros(size, dtype=np.int64)
+        pad[:k] = np.arange(k)
         solver = self._reset_solvers.get(size)
-        padded = np.concatenate([idx, np.full(size - k, idx[0])])
+        padded = None if idx is None else idx[pad]
         if solver is None:
             solver = self._reset_solvers[size] = task.make_solver(
                 self.cfg, self.scene, batch=size,
@@ -309,23 +326,33 @@ class ClothDragVectorEnv(VectorEnv):
                 substeps=None if var is None else var.substeps)
         elif var is not None:
             solver.set_params(np.arange(size), var.cloth_params(padded))
-        offset = np.zeros((size, 3))
-        noise = np.zeros((size, n, 3))
-        offset[:k] = [d[0] for d in draws]
-        noise[:k] = [d[1] for d in draws]
-        st = task.start_state(self.cfg, solver, offset, noise, None if var is None else var.settled(padded))
-        return ClothState(x=st.x[:k], v=st.v[:k], alive=st.alive[:k], t=st.t[:k]), (None if var is None else idx)
+        st = ClothState(x=state.x[pad], v=state.v[pad], alive=state.alive[pad], t=np.zeros(size))
+        vel = np.zeros((size, 3))
+        vel[:k] = task.offset_velocity(offset, self.cfg)
+        for _ in range(steps):
+            solver.step(st, control=Control(handle_velocity=vel))
+        return ClothState(x=st.x[:k], v=st.v[:k], alive=st.alive[:k], t=np.zeros(k))
+
+    def _start(self, rows: np.ndarray, options: dict) -> tuple[ClothState, np.ndarray | None]:
+        """Start states of sub-envs ``rows`` and their scene variations (None without), the
+        whole start motion on a batch solver (:meth:`_motion`)."""
+        idx, offset, noise = self._draws(rows, options)
+        noisy = task.start_noisy(self.cfg, self.model, noise, self._settled(idx), rows.size)
+        return self._motion(idx, noisy, offset, task.OFFSET_STEPS), idx
 
     def _write(self, rows: np.ndarray, start: ClothState) -> None:
         for name in ("x", "v", "alive", "t"):
             getattr(self.state, name)[rows] = getattr(start, name)
 
-    def _restart(self, rows: np.ndarray, start: ClothState, idx: np.ndarray | None = None) -> None:
-        """Sub-envs ``rows`` begin a new episode from ``start`` (in scene variations ``idx``)."""
+    def _restart(self, rows: np.ndarray, start: ClothState, idx: np.ndarray | None = None,
+                 params: bool = True) -> None:
+        """Sub-envs ``rows`` begin a new episode from ``start`` (in scene variations ``idx``;
+        ``params=False``: the solver already has their material)."""
         if idx is not None:
             var = self.variations
             self._variation[rows] = idx
-            self.solver.set_params(rows, var.cloth_params(idx))
+            if params:
+                self.solver.set_params(rows, var.cloth_params(idx))
             self._targets[rows] = var.target[idx]
             self._spheres[rows, :3] = var.sphere_center[idx]
             self._spheres[rows, 3] = var.sphere_radius[idx]
