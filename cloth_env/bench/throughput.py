@@ -286,32 +286,36 @@ def bench_features(n, repeats, steps):
     return {k: (1e3 * float(np.median(v)), torn[k], envs[k].solver.substeps) for k, v in times.items()}
 
 
-def host_share(n, steps=10):
-    """Where a native step's time goes: the batched Solver.step, the reset motion of the sub-envs
-    that autoreset (physics too), and the rest (task evaluation, observations, infos)."""
+def host_share(n, steps=10, kwargs=None):
+    """Where a native step's time goes: physics (every ``Solver.step``: the batched one, and the
+    reset solvers' of the start motion of autoresetting sub-envs) and the rest (task evaluation,
+    observations, infos, the resets' draws and bookkeeping). Times every Solver.step, so the split
+    holds however the env arranges its calls."""
     from cloth_env.envs.vector import ClothDragVectorEnv
+    from cloth_env.sim import Solver
 
-    env = ClothDragVectorEnv(n)
+    env = ClothDragVectorEnv(n, **(kwargs or {}))
     env.reset(seed=0)
     spent = {"solver": 0.0, "resets": 0.0}
+    step = Solver.step
 
-    def timed(fn, key):
-        def wrapper(*a, **k):
-            t0 = time.perf_counter()
-            out = fn(*a, **k)
-            spent[key] += time.perf_counter() - t0
-            return out
-        return wrapper
+    def timed(self, *a, **k):
+        t0 = time.perf_counter()
+        out = step(self, *a, **k)
+        spent["solver" if self is env.solver else "resets"] += time.perf_counter() - t0
+        return out
 
-    env.solver.step = timed(env.solver.step, "solver")
-    env._start = timed(env._start, "resets")
     acts = np.random.default_rng(2).uniform(-1, 1, (steps + 1, n, 3))
-    env.step(acts[0])
-    spent.update(solver=0.0, resets=0.0)
-    t0 = time.perf_counter()
-    for a in acts[1:]:
-        env.step(a)
-    total = time.perf_counter() - t0
+    Solver.step = timed
+    try:
+        env.step(acts[0])
+        spent.update(solver=0.0, resets=0.0)
+        t0 = time.perf_counter()
+        for a in acts[1:]:
+            env.step(a)
+        total = time.perf_counter() - t0
+    finally:
+        Solver.step = step
     return {k: 1e3 * v / steps for k, v in (("total", total), *spent.items())}
 
 
@@ -371,9 +375,10 @@ def main(argv=None) -> None:
     hs = host_share(n_host)
     rest = hs["total"] - hs["solver"] - hs["resets"]
     print(f"\nWhere a native step goes at {n_host} envs (random actions, 10 steps): {hs['total']:.1f} ms = batched "
-          f"Solver.step {hs['solver']:.1f} ms ({100 * hs['solver'] / hs['total']:.0f} %) + reset motion of "
-          f"autoresetting sub-envs {hs['resets']:.1f} ms ({100 * hs['resets'] / hs['total']:.0f} %) + task "
-          f"evaluation, observations, infos {rest:.1f} ms ({100 * rest / hs['total']:.0f} %).\n")
+          f"Solver.step {hs['solver']:.1f} ms ({100 * hs['solver'] / hs['total']:.0f} %) + reset-motion physics "
+          f"(reset solvers) {hs['resets']:.1f} ms ({100 * hs['resets'] / hs['total']:.0f} %) + everything outside "
+          f"physics (task evaluation, observations, infos, reset draws) {rest:.1f} ms "
+          f"({100 * rest / hs['total']:.0f} %).\n")
 
     batches = (1, 16, 64)
     med, springs, sub = bench_kernel(batches, repeats)
