@@ -25,6 +25,7 @@ from cloth_env.envs.vector import ClothDragVectorEnv
 from cloth_env.sim import (Box, Capsule, ClothModel, ClothState, Control, Plane, Scene, Solver, Sphere,
                            SpringFamily, Tearing, Wind, build_grid_cloth, diagnostics)
 from cloth_env.sim._validate import ArgumentTypeError
+from cloth_env.sim.model import _ell
 
 NAN, INF = math.nan, math.inf
 T, V = TypeError, ValueError
@@ -116,6 +117,7 @@ BAD_TASK = {
     "integrator": _choice("leapfrog"),
     "substep_bound": _choice("eigen"),
     "substep_safety": [("0.5", T), (True, T), (None, T), (0.0, V), (1.5, V), (NAN, V)],
+    "dtype": _choice("float16") + [(np.float32, T), ("float32", V, {"integrator": "verlet"})],
     "max_handle_speed": _positive(),
     "workspace_low": _vec3() + [((-1.0, -1.0, -0.1), V), ((1.0, 1.0, 1.0), V)],  # below ground; not < high
     "workspace_high": _vec3() + [((0.3, 0.75, 0.9), V), ((-1.0, -1.0, 0.5), V)],  # excludes the handle; < low
@@ -427,6 +429,8 @@ BAD_SOLVER = {
     "allow_unstable": _flag(),
     "on_nonfinite": _choice("ignore"),
     "params": [("params", T), ({"mass_scale": 1.0}, T)],
+    "dtype": _choice("float16") + [(np.float32, T), ("float32", V, {"integrator": "verlet"}),
+                                   Bad("float32", V, {"scene": "non-grid"})],  # needs the grid path
 }
 SOLVER_WITHOUT_RANGE = {"scene", "allow_unstable", "params"}  # params: ClothParams checks its own fields
 BAD_CLOTH_STATE = {  # ClothState(x, v, alive, t) of the 6 × 6 cloth (36 particles)
@@ -546,7 +550,13 @@ SOLVER_CASES = _expand(BAD_SOLVER)
 
 @pytest.mark.parametrize("name,bad", SOLVER_CASES, ids=_ids(SOLVER_CASES))
 def test_solver(name, bad):
-    kw = {"scene": Scene(_model()), "dt": 0.05, name: bad.value}
+    extra = dict(bad.extra or {})
+    if extra.get("scene") == "non-grid":  # same springs, other first end: not the grid stencil
+        m = _model()
+        flipped = m.springs[:, ::-1].copy()
+        inc, sign = _ell(m.n_particles, flipped)
+        extra["scene"] = Scene(dataclasses.replace(m, springs=flipped, incidence=inc, incidence_sign=sign))
+    kw = {"scene": Scene(_model()), "dt": 0.05, name: bad.value, **extra}
     assert_raises_naming(bad.exc, bad.name or name, Solver, **kw)
 
 

@@ -32,6 +32,7 @@ from ..sim import (INTEGRATORS, Control, Plane, Scene, Solver, Sphere, SpringFam
                    Wind, build_grid_cloth)
 from ..sim import _validate as check
 from ..sim.bounds import BOUNDS
+from ..sim.solver import DTYPES
 from ..sim.state import ClothState
 
 SETTLE_STEPS = 20  # control steps from the flat rest shape to the sagged start shape (1 s)
@@ -73,6 +74,7 @@ class TaskConfig:
     integrator: str = "semi_implicit"
     substep_bound: str = "gershgorin"  # ω_max estimate for substeps=None: "gershgorin" | "spectral"
     substep_safety: float = 0.5  # fraction of the integrator's stability bound used, in (0, 1]
+    dtype: str = "float64"  # kernel precision, "float64" | "float32" (semi_implicit only); states stay float64
     max_handle_speed: float = 2.0
     workspace_low: tuple = (-0.25, -0.25, 0.02)
     workspace_high: tuple = (0.75, 0.75, 0.9)
@@ -134,6 +136,10 @@ class TaskConfig:
         check.choice("integrator", self.integrator, sorted(INTEGRATORS))
         check.choice("substep_bound", self.substep_bound, BOUNDS)
         set_("substep_safety", check.in_range("substep_safety", self.substep_safety, 1e-6, 1.0))
+        check.choice("dtype", self.dtype, DTYPES)
+        if self.dtype != "float64" and self.integrator != "semi_implicit":
+            raise ValueError(f"dtype={self.dtype!r} needs integrator='semi_implicit', got "
+                             f"integrator={self.integrator!r}; use dtype='float64'")
         set_("ground_friction", check.non_negative("ground_friction", self.ground_friction,
                                                    allow_inf=True, none=True))
         check.choice("scripted_plan", self.scripted_plan, SCRIPTED_PLANS)
@@ -183,7 +189,7 @@ def make_solver(cfg: TaskConfig, scene: Scene | None = None, batch: int | None =
     ``params``/``substeps``: per-cloth parameters and the step count of a variation set."""
     return Solver(scene or build_scene(cfg), dt=cfg.dt, substeps=substeps or cfg.substeps,
                   integrator=cfg.integrator, batch=batch, on_nonfinite="flag", params=params,
-                  bound=cfg.substep_bound, safety=cfg.substep_safety)
+                  bound=cfg.substep_bound, safety=cfg.substep_safety, dtype=cfg.dtype)
 
 
 def clip_handle_velocity(handle: np.ndarray, velocity: np.ndarray, cfg: TaskConfig) -> np.ndarray:

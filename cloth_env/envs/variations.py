@@ -397,7 +397,9 @@ def _source_hash() -> str:
 
 def cache_key(base: TaskConfig, space: VariationSpace, split: str, n: int, seed: int,
               substeps: int) -> str:
-    spec = {"format": CACHE_FORMAT, "base": base.to_dict(), "space": dataclasses.asdict(space),
+    # The variations are generated in float64 whatever the env's kernel precision (``dtype``).
+    base_dict = {k: v for k, v in base.to_dict().items() if k != "dtype"}
+    spec = {"format": CACHE_FORMAT, "base": base_dict, "space": dataclasses.asdict(space),
             "split": split, "n": n, "seed": seed, "substeps": substeps,
             "max_target_strain": MAX_TARGET_STRAIN, "min_coverage": MIN_COVERAGE,
             "robust_runs": ROBUST_RUNS, "min_robust_score": MIN_ROBUST_SCORE,

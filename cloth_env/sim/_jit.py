@@ -8,9 +8,12 @@ take every parameter as an argument.
 from __future__ import annotations
 
 import numba
+import numpy as np
+from numba.core import types
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
 from numba.core.compiler_machinery import AnalysisPass, register_pass
 from numba.core.typed_passes import IRLegalization
+from numba.extending import overload
 
 # fastmath stays off: the kernels are checked against NumPy references to 1e-12 and must not
 # reassociate sums; vectorisation comes from prange's no-alias information instead.
@@ -69,3 +72,21 @@ non-overlapping arrays; the kernels that use it only receive buffers the solver 
 njit_fma = numba.njit(forceinline=True, **_INTERNAL, **_FAST)
 """Device helper of the ``njit_noalias`` kernels: same floating-point flags, always inlined (a
 call left in a loop keeps it scalar; LLVM's cost model declined to inline the tearing variant)."""
+
+
+def lit(ref, value):
+    """``value`` as a constant of ``ref``'s float type (``ref``: a float scalar or array).
+
+    Numba types every float literal as float64, and float64 wins in mixed arithmetic: in a
+    float32 kernel ``1.0 / length`` or ``x = 0.0`` would silently promote the code to float64.
+    Kernels that serve both precisions write ``lit(length, 1.0) / length`` instead; for float64
+    it is the same constant as the literal (the float64 code is unchanged)."""
+    return np.asarray(ref).dtype.type(value)
+
+
+@overload(lit, inline="always")
+def _lit(ref, value):
+    ty = ref.dtype if isinstance(ref, types.Array) else ref
+    if isinstance(ty, types.Float):
+        return lambda ref, value: ty(value)
+    return None

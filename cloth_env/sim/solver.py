@@ -57,6 +57,10 @@ INTEGRATORS: dict[str, IntegratorSpec] = {
 }
 
 
+#: Allowed ``Solver(dtype=...)``: the precision of the buffers and arithmetic of the kernels.
+DTYPES = ("float64", "float32")
+
+
 @functools.lru_cache(maxsize=4096)
 def _limit(stability: Callable[[float, float], float], omega: float, c: float) -> float:
     # The Verlet/RK4 bounds scan eigenvalues (ms each): cloths drawn from a few settings repeat.
@@ -138,14 +142,28 @@ class Solver:
         params: per-cloth material and colliders (:class:`ClothParams`, ``batch`` cloths, or
             fields broadcast to all), or ``None``: every cloth is the scene's. Substeps (when
             ``None``) are chosen from the stiffest cloth; :meth:`set_params` changes cloths later.
+        dtype: precision of the kernels, ``"float64"`` (default) or ``"float32"``. With
+            ``"float32"`` the stencil buffers, material, colliders, gravity, drag, wind, tearing
+            thresholds and every operation of the substeps are float32 (≈ 7 significant digits,
+            faster: twice the SIMD lanes). The :class:`ClothState` stays float64 either way: it is
+            converted into the float32 buffers once per control step and back (exactly, as
+            every float32 is a float64), so states, observations and diagnostics keep their
+            types. float32 needs ``integrator="semi_implicit"`` on a grid cloth (the stencil
+            path); other combinations raise ``ValueError``.
     """
 
     def __init__(self, scene: Scene, dt: float = 0.05, *, substeps: int | None = None,
                  integrator: str = "semi_implicit", batch: int | None = None, safety: float = 0.5,
                  allow_unstable: bool = False, on_nonfinite: str = "raise",
-                 params: ClothParams | None = None, bound: str = "gershgorin") -> None:
+                 params: ClothParams | None = None, bound: str = "gershgorin",
+                 dtype: str = "float64") -> None:
         check.instance("scene", scene, Scene, "a Scene")
         check.choice("integrator", integrator, sorted(INTEGRATORS))
+        self.dtype = check.choice("dtype", dtype, DTYPES)
+        self._ftype = np.float32 if dtype == "float32" else np.float64
+        if dtype != "float64" and integrator != "semi_implicit":
+            raise ValueError(f"dtype={dtype!r} needs integrator='semi_implicit' (the grid stencil path), "
+                             f"got integrator={integrator!r}; use dtype='float64' for {integrator}")
         check.choice("bound", bound, _bounds.BOUNDS)
         self.bound = bound
         check.choice("on_nonfinite", on_nonfinite, ("raise", "flag"))
@@ -230,7 +248,27 @@ class Solver:
             self._wind_per_mass = np.repeat(np.asarray(sc.wind.force_density, float)[None] / density, b, 0)
         self._density = density
         # Grid cloths take the stencil layout of the semi-implicit driver: same physics, vectorised.
-        self._grid = GridLayout.build(m, self.batch) if self.spec.driver is run_semi_implicit else None
+        self._grid = (GridLayout.build(m, self.batch, self._ftype) if self.spec.driver is run_semi_implicit
+                      else None)
+        if self._grid is None and self.dtype != "float64":
+            raise ValueError(f"dtype={self.dtype!r} needs a grid cloth (build_grid_cloth springs: structural, "
+                             "shear, bending) for the stencil path; this model is not one: use "
+                             "dtype='float64'")
+        # The kernels' scalars in their precision (the same objects for float64).
+        f = self._ftype
+        cast = (lambda a: a) if f is np.float64 else (lambda a: None if a is None else f(a))
+        self._k_h = cast(self.h)
+        self._k_gravity = self._gravity if f is np.float64 else self._gravity.astype(f)
+        self._k_drag, self._k_max_force, self._k_max_strain = map(
+            cast, (self._drag, self._max_force, self._max_strain))
+        self._sync_colliders()
+
+    def _sync_colliders(self) -> None:
+        """The colliders as the kernels take them: the packed arrays, or float32 copies."""
+        if self._ftype is np.float64:
+            self._k_colliders = self._colliders
+        else:
+            self._k_colliders = tuple(None if c is None else c.astype(self._ftype) for c in self._colliders)
 
     # -- per-cloth parameters ----------------------------------------------------------------------
     @staticmethod
@@ -255,6 +293,7 @@ class Solver:
         cc = _params.pack_cloth_colliders(self.scene, None, b)
         self._cloth_colliders = cc
         self._colliders = tuple(cc[k] for k in _params.KINDS)
+        self._sync_colliders()
 
     def _write_params(self, rows: np.ndarray, p: ClothParams) -> None:
         """Fill the buffers of cloths ``rows`` from ``p`` (expanded to ``len(rows)``, validated)."""
@@ -279,6 +318,7 @@ class Solver:
         _params.write_cloth_colliders(self._cloth_colliders, rows, sets)
         for r, cols in zip(rows, sets):
             self._collider_sets[r] = tuple(cols)
+        self._sync_colliders()
         for full, new in zip(self._scales, (p.stiffness_scale, p.damping_scale, p.mass_scale)):
             full[rows] = new
 
@@ -400,11 +440,13 @@ class Solver:
         if self._handle is not None:
             v[self._handle] = hv
         torn_before = st.alive.reshape(b, -1).sum(axis=1) if self._tears else None
-        planes, spheres, capsules, boxes = self._colliders
         if self._grid is not None:
-            self._grid.run(self.substeps, self.h, x, v, alive, self._gravity, self._drag, wind, planes,
-                           spheres, capsules, boxes, self._max_force, self._max_strain)
+            if wind is not None and self._ftype is not np.float64:
+                wind = wind.astype(self._ftype)
+            self._grid.run(self.substeps, self._k_h, x, v, alive, self._k_gravity, self._k_drag, wind,
+                           *self._k_colliders, self._k_max_force, self._k_max_strain)
         else:
+            planes, spheres, capsules, boxes = self._colliders
             self.spec.driver(self.substeps, self.h, x, v, alive, self._si, self._sj, self._rest, self._k,
                              self._nu, self._fs, self._inc, self._inc_sign, self._mass, self._inv_mass,
                              self._gravity, self._drag, wind, self.model.n_particles, planes, spheres,

@@ -18,7 +18,7 @@ import numpy as np
 from numba.core import types
 from numba.extending import overload
 
-from .._jit import njit_inline, njit_parallel, prange
+from .._jit import lit, njit_inline, njit_parallel, prange
 
 
 def cloth_row(rows, b):
@@ -38,24 +38,25 @@ def _cloth_row(rows, b):
 def _contact(px, py, pz, vx, vy, vz, nx, ny, nz, phi, mu):
     """Project a particle at signed distance ``phi < 0`` onto the surface with outward normal n,
     remove the inward normal velocity and apply Coulomb friction to the tangential part."""
+    zero = lit(px, 0.0)  # constants in the particle's precision (float32 kernels stay float32)
     px -= phi * nx
     py -= phi * ny
     pz -= phi * nz
     vn = vx * nx + vy * ny + vz * nz
-    if vn < 0.0:
+    if vn < zero:
         vx -= vn * nx
         vy -= vn * ny
         vz -= vn * nz
-        if mu < 0.0:
-            vx = 0.0
-            vy = 0.0
-            vz = 0.0
+        if mu < zero:
+            vx = zero
+            vy = zero
+            vz = zero
         else:
             vt = math.sqrt(vx * vx + vy * vy + vz * vz)
-            if vt > 0.0:
-                scale = 1.0 - mu * (-vn) / vt
-                if scale < 0.0:
-                    scale = 0.0
+            if vt > zero:
+                scale = lit(px, 1.0) - mu * (-vn) / vt
+                if scale < zero:
+                    scale = zero
                 vx *= scale
                 vy *= scale
                 vz *= scale
@@ -70,14 +71,14 @@ def _round(px, py, pz, vx, vy, vz, cx, cy, cz, r, mu):
     dz = pz - cz
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
     if d < r:
-        if d > 1e-12:
+        if d > lit(d, 1e-12):
             nx = dx / d
             ny = dy / d
             nz = dz / d
         else:
-            nx = 0.0
-            ny = 0.0
-            nz = 1.0
+            nx = lit(d, 0.0)
+            ny = lit(d, 0.0)
+            nz = lit(d, 1.0)
         return _contact(px, py, pz, vx, vy, vz, nx, ny, nz, d - r, mu)
     return px, py, pz, vx, vy, vz
 
@@ -89,7 +90,7 @@ def plane_contact(px, py, pz, vx, vy, vz, row):
     ny = row[1]
     nz = row[2]
     phi = nx * px + ny * py + nz * pz - row[3]
-    if phi < 0.0:
+    if phi < lit(phi, 0.0):
         return _contact(px, py, pz, vx, vy, vz, nx, ny, nz, phi, row[4])
     return px, py, pz, vx, vy, vz
 
@@ -110,10 +111,10 @@ def capsule_contact(px, py, pz, vx, vy, vz, row):
     aby = row[4] - ay
     abz = row[5] - az
     ab2 = abx * abx + aby * aby + abz * abz
-    t = 0.0
-    if ab2 > 1e-24:
+    t = lit(ab2, 0.0)
+    if ab2 > lit(ab2, 1e-24):
         t = ((px - ax) * abx + (py - ay) * aby + (pz - az) * abz) / ab2
-        t = min(max(t, 0.0), 1.0)
+        t = min(max(t, lit(ab2, 0.0)), lit(ab2, 1.0))
     return _round(px, py, pz, vx, vy, vz, ax + t * abx, ay + t * aby, az + t * abz, row[6], row[7])
 
 
@@ -126,19 +127,21 @@ def box_contact(px, py, pz, vx, vy, vz, row):
     ex = row[3] - abs(qx)
     ey = row[4] - abs(qy)
     ez = row[5] - abs(qz)
-    if ex > 0.0 and ey > 0.0 and ez > 0.0:
+    zero = lit(ex, 0.0)
+    one = lit(ex, 1.0)
+    if ex > zero and ey > zero and ez > zero:
         # Leave through the nearest face.
-        nx = 0.0
-        ny = 0.0
-        nz = 0.0
+        nx = zero
+        ny = zero
+        nz = zero
         if ex <= ey and ex <= ez:
-            nx = 1.0 if qx >= 0.0 else -1.0
+            nx = one if qx >= zero else -one
             e = ex
         elif ey <= ez:
-            ny = 1.0 if qy >= 0.0 else -1.0
+            ny = one if qy >= zero else -one
             e = ey
         else:
-            nz = 1.0 if qz >= 0.0 else -1.0
+            nz = one if qz >= zero else -one
             e = ez
         return _contact(px, py, pz, vx, vy, vz, nx, ny, nz, -e, row[6])
     return px, py, pz, vx, vy, vz

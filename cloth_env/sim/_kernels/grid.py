@@ -23,7 +23,7 @@ import math
 import numba
 import numpy as np
 
-from .._jit import njit, njit_fma, njit_noalias, njit_parallel, prange
+from .._jit import lit, njit, njit_fma, njit_noalias, njit_parallel, prange
 from .collide import collide_point
 
 # (row, column) step of each slot's spring; same order as the families in ``build_grid_cloth``.
@@ -39,20 +39,21 @@ def _slot(i, q, x, y, z, vx, vy, vz, rest, k, nu, alive, g, max_force, max_strai
     dy = y[q] - y[i]
     dz = z[q] - z[i]
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
-    inv = 1.0 / length if length > 1e-12 else 0.0
+    zero = lit(length, 0.0)  # constants in the buffers' precision (no float64 in float32 kernels)
+    inv = lit(length, 1.0) / length if length > lit(length, 1e-12) else zero
     dvu = ((vx[q] - vx[i]) * dx + (vy[q] - vy[i]) * dy + (vz[q] - vz[i]) * dz) * inv
     al = alive[i]
     f = (k[i] * (length - rest[i]) + nu[i] * dvu) * al
     # Tearing as selects and unconditional stores (a store inside a branch kept the loop scalar).
     if max_force is not None:
         keep = not abs(f) > max_force  # (a NaN force does not tear, as in springs.py)
-        al = al if keep else 0.0
-        f = f if keep else 0.0
+        al = al if keep else zero
+        f = f if keep else zero
         alive[i] = al
     if max_strain is not None:
-        keep = not ((al > 0.0) & (length - rest[i] > max_strain * rest[i]))  # `&`: no branch
-        al = al if keep else 0.0
-        f = f if keep else 0.0
+        keep = not ((al > zero) & (length - rest[i] > max_strain * rest[i]))  # `&`: no branch
+        al = al if keep else zero
+        f = f if keep else zero
         alive[i] = al
     g[i] = f * inv
 
@@ -129,7 +130,7 @@ def _update(lo, hi, cols, x, y, z, vx, vy, vz, g, mass, inv_mass, gravity, h, dr
         if planes is not None or spheres is not None or capsules is not None or boxes is not None:
             cx, cy, cz, wx, wy, wz = collide_point(px, py, pz, ux, uy, uz, planes, spheres, capsules,
                                                    boxes, b)
-            free = im > 0.0  # kinematic particles ignore colliders
+            free = im > lit(im, 0.0)  # kinematic particles ignore colliders
             px = cx if free else px
             py = cy if free else py
             pz = cz if free else pz
@@ -223,10 +224,17 @@ class GridLayout:
     the model's springs are not all grid springs (then the general kernels are used).
 
     Material buffers (``k``, ``nu``, ``mass``, ``inv_mass``) hold one block per cloth;
-    :meth:`set_material` rewrites the blocks of some cloths in place (no recompile)."""
+    :meth:`set_material` rewrites the blocks of some cloths in place (no recompile).
 
-    def __init__(self, model, batch: int, slot_dir: np.ndarray, slot_idx: np.ndarray) -> None:
+    ``dtype`` (``np.float64`` or ``np.float32``) is the precision of every buffer, and so of the
+    compiled passes: the caller passes the scalars and small arrays of :meth:`run` (``h``,
+    gravity, drag, wind, colliders, tearing thresholds) in the same type. The state ``x, v,
+    alive`` stays float64 and is converted by ``_copy_in``/``_copy_out``."""
+
+    def __init__(self, model, batch: int, slot_dir: np.ndarray, slot_idx: np.ndarray,
+                 dtype=np.float64) -> None:
         rows, cols = model.rows, model.cols
+        self.dtype = dtype = np.dtype(dtype).type
         self.batch, self.cols = batch, cols
         self.block = (rows + PAD_ROWS) * cols
         self.first = PAD_ROWS * cols
@@ -236,26 +244,26 @@ class GridLayout:
         dirs = np.tile(slot_dir, batch)
         particles = (np.arange(batch)[:, None] * self.block + self.first
                      + np.arange(model.n_particles)[None]).ravel()
-        rest, k, nu = (np.zeros((len(DIRECTIONS), size)) for _ in range(3))
+        rest, k, nu = (np.zeros((len(DIRECTIONS), size), dtype) for _ in range(3))
         rest[dirs, where] = np.tile(model.rest_length, batch)
         k[dirs, where] = np.tile(model.stiffness, batch)
         nu[dirs, where] = np.tile(model.damping, batch)
         self._k, self._nu = k, nu
         self.n_particles = model.n_particles
-        self.mass, self.inv_mass = np.zeros(size), np.zeros(size)
+        self.mass, self.inv_mass = np.zeros(size, dtype), np.zeros(size, dtype)
         self.mass[particles] = np.tile(model.mass, batch)
         self.inv_mass[particles] = np.tile(model.inv_mass, batch)
         # Rows of 2-D buffers, passed as tuples of distinct 1-D arrays (noalias-safe).
-        self._bufs = [np.zeros((3, size)) for _ in range(4)]
-        self._alive = np.zeros((len(DIRECTIONS), size))
-        self._g = np.zeros((len(DIRECTIONS), size))
+        self._bufs = [np.zeros((3, size), dtype) for _ in range(4)]
+        self._alive = np.zeros((len(DIRECTIONS), size), dtype)
+        self._g = np.zeros((len(DIRECTIONS), size), dtype)
         self.xa, self.va, self.xb, self.vb = (tuple(b) for b in self._bufs)
         self.rest, self.k, self.nu = tuple(rest), tuple(k), tuple(nu)
         self.alive, self.g = tuple(self._alive), tuple(self._g)
         self._groups: dict[int, np.ndarray] = {}
 
     @classmethod
-    def build(cls, model, batch: int | None) -> GridLayout | None:
+    def build(cls, model, batch: int | None, dtype=np.float64) -> GridLayout | None:
         rows, cols = model.rows, model.cols
         if rows * cols != model.n_particles or model.n_springs == 0:
             return None
@@ -270,7 +278,7 @@ class GridLayout:
         slot_idx = PAD_ROWS * cols + a
         if np.unique(slot_dir * (rows + PAD_ROWS) * cols + slot_idx).size != a.size:
             return None  # two springs in one slot
-        return cls(model, batch or 1, slot_dir, slot_idx)
+        return cls(model, batch or 1, slot_dir, slot_idx, dtype)
 
     def set_material(self, rows: np.ndarray, k: np.ndarray, nu: np.ndarray, mass: np.ndarray,
                      inv_mass: np.ndarray) -> None:
