@@ -13,7 +13,8 @@
 
     python -m cloth_env.bench.precision            # full run
     python -m cloth_env.bench.precision --quick    # fewer repeats
-    python -m cloth_env.bench.precision --md docs/results/precision.md
+    python -m cloth_env.bench.precision --cpu  # process CPU time: steadier on a loaded machine
+    python -m cloth_env.bench.precision --cpu --md docs/results/precision.md
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ def _scenes():
             "no colliders, no tearing": Scene(full.model, drag=full.drag)}
 
 
-def bench_solver(batches, repeats, work_s=0.03):
+def bench_solver(batches, repeats, clock, work_s=0.03):
     import numba
 
     from cloth_env.envs import task
@@ -66,10 +67,10 @@ def bench_solver(batches, repeats, work_s=0.03):
             for _ in range(repeats):
                 for d, sol in sols.items():
                     st = start.copy()
-                    t0 = time.perf_counter()
+                    t0 = clock()
                     for _ in range(steps):
                         sol.step(st, control=ctrl)
-                    t[d].append((time.perf_counter() - t0) / (steps * sub * s * b))
+                    t[d].append((clock() - t0) / (steps * sub * s * b))
             ratio = np.median(np.array(t["float64"]) / np.array(t["float32"]))
             rows.append(dict(scene=label, batch=b, substeps=sub, threads=numba.get_num_threads(),
                              ns64=1e9 * float(np.median(t["float64"])), ns32=1e9 * float(np.median(t["float32"])),
@@ -78,7 +79,7 @@ def bench_solver(batches, repeats, work_s=0.03):
     return rows
 
 
-def bench_vector_env(num_envs, repeats, env_steps):
+def bench_vector_env(num_envs, repeats, env_steps, clock):
     import gymnasium as gym
 
     import cloth_env  # noqa: F401
@@ -96,10 +97,10 @@ def bench_vector_env(num_envs, repeats, env_steps):
     t = {d: [] for d in DTYPES}
     for r in range(repeats):
         for d, e in envs.items():
-            t0 = time.perf_counter()
+            t0 = clock()
             for a in actions[r]:
                 e.step(a)
-            t[d].append((time.perf_counter() - t0) / (steps * num_envs))
+            t[d].append((clock() - t0) / (steps * num_envs))
     for e in envs.values():
         e.close()
     return {d: 1.0 / float(np.median(v)) for d, v in t.items()}, float(
@@ -132,8 +133,11 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true", help="3 repeats, fewer env steps")
     p.add_argument("--repeats", type=int, default=None, help="repeats per figure (default 7, quick 3)")
+    p.add_argument("--cpu", action="store_true",
+                   help="time process CPU time (all threads) instead of wall time: steadier on a loaded machine")
     add_md_argument(p)
     a = p.parse_args(argv)
+    clock = time.process_time if a.cpu else time.perf_counter
     repeats = a.repeats or (3 if a.quick else 7)
     if repeats < 1:
         p.error("--repeats must be >= 1")
@@ -142,15 +146,16 @@ def main(argv=None):
     run = Run("cloth_env.bench.precision", argv).tee()
     print(f"ClothDrag-v0 16×16 cloth (1378 springs), dt 0.05 s; float64 and float32 solvers timed alternately "
           f"in one process, {repeats} repeats, medians; {numba.get_num_threads()} Numba threads, "
-          f"{os.cpu_count()} CPUs (shared machine: compare the ratios, not the absolute figures).\n")
-    rows = bench_solver(BATCHES, repeats)
+          f"{os.cpu_count()} CPUs; {'process CPU time (summed over threads)' if a.cpu else 'wall time'} "
+          "(shared machine: compare the ratios, not the absolute figures).\n")
+    rows = bench_solver(BATCHES, repeats, clock)
     print("**Solver.step, ns per spring per substep** (float64 / float32 = speed-up)\n")
     print("| scene | batch | substeps | float64 | float32 | float64 / float32 |")
     print("|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['scene']} | {r['batch']} | {r['substeps']} | {r['ns64']:.2f} | {r['ns32']:.2f} | "
               f"{r['ratio']:.2f}× |")
-    sps, ratio = bench_vector_env(16, repeats, 256 if a.quick else 512)
+    sps, ratio = bench_vector_env(16, repeats, 256 if a.quick else 512, clock)
     print("\n**Native vector env, 16 envs** (`gym.make_vec(\"ClothDrag-v0\", num_envs=16, "
           "vectorization_mode=\"vector_entry_point\", dtype=...)`, uniform random actions)\n")
     print("| dtype | env-steps/s |")
