@@ -16,16 +16,17 @@ def test_extreme_case(case, name):
     assert ok, detail
 
 
-@pytest.mark.parametrize("name", sorted(set(INTEGRATORS) - {"implicit_euler", "explicit_euler"}))
+@pytest.mark.parametrize("name", sorted(set(INTEGRATORS) - {"implicit_euler", "projective", "explicit_euler"}))
 def test_yank_tears_half_the_cloth(name):
     ok, detail = case_yank(name)
     assert ok, detail
 
 
-def test_implicit_euler_absorbs_the_yank_without_blowing_up():
+@pytest.mark.parametrize("name", ["implicit_euler", "projective"])
+def test_implicit_euler_absorbs_the_yank_without_blowing_up(name):
     # One implicit step per 0.05 s spreads the impulse over the whole cloth before any spring
     # exceeds the tearing force: a known limitation (use substeps for tearing studies).
-    ok, detail = case_yank("implicit_euler")
+    ok, detail = case_yank(name)
     assert not ok and "0.00 of particles cut off" in detail
 
 

@@ -3,9 +3,10 @@
 Every configuration is a worker process (its own Numba threads, warmed up once) that steps the
 native vector env with uniform random actions; the parent asks the workers in turn for one timed
 block of steps per repeat, so machine load drifts over all configurations alike, and reports
-medians. A configuration is env kwargs plus, optionally, another checkout of the code (``--tree
-NAME=PATH``: a ``git worktree`` of an earlier commit, imported in place of this one), which is
-how a code change with no switch (compiled task evaluation) is measured against the code before it.
+medians. A configuration is env kwargs plus, optionally, another version of the code (``--tree
+NAME=REV``: a git revision, checked out into a temporary ``git worktree`` and imported in place of
+this one; or a path to a checkout), which is how a code change with no switch (compiled task
+evaluation) is measured against the code before it.
 
 Each row also gives the configuration's target drape (the scripted episode): its largest spring
 strain, whether that episode tore a spring, and its error against a fine reference (the same
@@ -14,7 +15,7 @@ stability needs them), mean and max over particles. The same command with ``--co
 stiff-cloth table (integrators and stiffness as env kwargs).
 
     python -m cloth_env.bench.levers --quick
-    python -m cloth_env.bench.levers --tree before=/path/to/old/checkout --md docs/results/levers.md
+    python -m cloth_env.bench.levers --tree "before lever 3=33c0922" --md docs/results/levers.md
 """
 
 from __future__ import annotations
@@ -22,8 +23,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -94,7 +97,8 @@ class _Proc:
         env = dict(os.environ)
         if tree is not None:
             env["PYTHONPATH"] = tree + os.pathsep + env.get("PYTHONPATH", "")
-        cmd = [sys.executable, "-m", "cloth_env.bench.levers", "--worker", json.dumps(
+        # This file runs as a script, so the worker is the same whichever tree it imports.
+        cmd = [sys.executable, os.path.abspath(__file__), "--worker", json.dumps(
             dict(env_id=args.env_id, kwargs=kwargs, num_envs=args.num_envs, steps=args.steps,
                  fine_substeps=args.fine_substeps))]
         self.label = label
@@ -128,8 +132,9 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--fine-substeps", type=int, default=1000, help="substeps of the reference drape")
     ap.add_argument("--quick", action="store_true", help="3 repeats of 100 steps")
-    ap.add_argument("--tree", action="append", default=[], metavar="NAME=PATH",
-                    help="another checkout; adds its default and its lever-1 + 2 rows, labelled NAME")
+    ap.add_argument("--tree", action="append", default=[], metavar="NAME=REV",
+                    help="another version (git revision or checkout path); adds its rows of the built-in "
+                         "configurations, labelled NAME")
     ap.add_argument("--configs", type=str, default=None,
                     help='JSON [[label, tree or null, {env kwargs}], ...] replacing the built-in rows')
     ap.add_argument("--worker", type=str, default=None, help=argparse.SUPPRESS)
@@ -144,18 +149,29 @@ def main(argv=None) -> None:
     if args.quick:
         args.repeats, args.steps = 3, 100
     configs = json.loads(args.configs) if args.configs else list(CONFIGS)
-    for spec in args.tree:
+    temp = []
+    for spec in reversed(args.tree):
         if "=" not in spec:
-            ap.error(f"--tree must be NAME=PATH, got {spec!r}")
-        name, path = spec.split("=", 1)
-        configs = [(f"{name}: default", path, {}), (f"{name}: 1 + 2", path, {**FAST, "dtype": "float32"})] + configs
+            ap.error(f"--tree must be NAME=REV (a git revision or a checkout path), got {spec!r}")
+        name, where = spec.split("=", 1)
+        if not os.path.isdir(where):
+            path = tempfile.mkdtemp(prefix="levers-")
+            subprocess.run(["git", "worktree", "add", "--detach", "-q", path, where], check=True)
+            temp.append(path)
+            where = path
+        configs = [(f"{name}: {label}", where, kw) for label, _, kw in CONFIGS] + configs
     run = Run("cloth_env.bench.levers", argv)
-    procs = [_Proc(label, tree, kw, args) for label, tree, kw in configs]
-    for _ in range(args.repeats):
+    try:
+        procs = [_Proc(label, tree, kw, args) for label, tree, kw in configs]
+        for _ in range(args.repeats):
+            for p in procs:
+                p.run()
         for p in procs:
-            p.run()
-    for p in procs:
-        p.close()
+            p.close()
+    finally:
+        for path in temp:
+            subprocess.run(["git", "worktree", "remove", "--force", path], check=False)
+            shutil.rmtree(path, ignore_errors=True)
     run.tee()
     base = args.num_envs * args.steps / float(np.median(procs[0].times))
     print(f"{args.env_id}, native vector env, {args.num_envs} envs, uniform random actions; "

@@ -20,11 +20,13 @@ and what each scene feature costs inside the native vector env.
     python -m cloth_env.bench.throughput            # num_envs 1, 4, 16, 64
     python -m cloth_env.bench.throughput --quick    # num_envs 1, 4, 16, fewer repeats
     python -m cloth_env.bench.throughput --quick --md docs/results/throughput.md   # also write the tables
+    python -m cloth_env.bench.throughput --backends-only --env-kwargs '{"dtype": "float32"}'   # a setting
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 import os
@@ -328,7 +330,9 @@ def main(argv=None) -> None:
     p.add_argument("--max-procs", type=int, default=16, help="largest worker count of the process backends")
     p.add_argument("--num-envs", type=int, nargs="+", default=None, help="default 1 4 16 64 (quick 1 4 16)")
     p.add_argument("--cloth", type=int, default=16, help="rows = cols of the backends table's cloth (default 16)")
-    p.add_argument("--backends-only", action="store_true", help="print only the backends table")
+    p.add_argument("--backends-only", action="store_true", help="print the backends table and the step split only")
+    p.add_argument("--env-kwargs", type=str, default=None,
+                   help="JSON {env kwargs} for every backend and the step split (e.g. a substep setting)")
     p.add_argument("--cold", action=argparse.BooleanOptionalAction, default=None,
                    help="time the first step with an empty Numba cache (default on, off with --quick)")
     add_md_argument(p)
@@ -340,12 +344,20 @@ def main(argv=None) -> None:
     if repeats < 1 or env_steps < 1 or a.max_procs < 0 or min(nums) < 1 or not 3 <= a.cloth <= 256:
         p.error("--repeats, --env-steps, --num-envs must be >= 1, --max-procs >= 0, --cloth in [3, 256]")
     kwargs = {} if a.cloth == 16 else dict(rows=a.cloth, cols=a.cloth)
+    if a.env_kwargs:
+        extra = json.loads(a.env_kwargs)
+        if not isinstance(extra, dict):
+            p.error(f"--env-kwargs must be a JSON object of env keywords, got {a.env_kwargs!r}")
+        kwargs.update(extra)
 
     from cloth_env.envs import task
-    substeps = task.make_solver(task.TaskConfig(**kwargs)).substeps
+    fields = {f.name for f in dataclasses.fields(task.TaskConfig)}  # env kwargs that are scene settings
+    substeps = task.make_solver(task.TaskConfig(**{k: v for k, v in kwargs.items() if k in fields})).substeps
     run = Run("cloth_env.bench.throughput", argv).tee()
-    print(f"ClothDrag-v0 scene ({a.cloth}×{a.cloth} cloth, {substeps} substeps per 0.05 s control step), "
-          f"uniform random actions, {repeats} repeats, medians; machine: {os.cpu_count()} cores.\n")
+    setting = ", ".join(f"{k}={v!r}" for k, v in kwargs.items() if k not in ("rows", "cols"))
+    print(f"ClothDrag-v0 scene ({a.cloth}×{a.cloth} cloth, {substeps} substeps per 0.05 s control step"
+          f"{'; ' + setting if setting else ''}), uniform random actions, {repeats} repeats, medians; "
+          f"machine: {os.cpu_count()} cores.\n")
 
     rows = bench_backends(nums, repeats, env_steps, a.max_procs, kwargs)
     by = {(r["n"], r["backend"]): r["steps_per_s"] for r in rows}
@@ -368,17 +380,22 @@ def main(argv=None) -> None:
             cells.append("—" if ref is None else f"{nat / ref:.1f}×")
         print(f"| native / {other} | " + " | ".join(cells) + " |")
 
-    if a.backends_only:
-        run.finish(a.md)
-        return
     n_host = 16 if 16 in nums else max(nums)
-    hs = host_share(n_host)
+    hs = host_share(n_host, kwargs=kwargs)
     rest = hs["total"] - hs["solver"] - hs["resets"]
     print(f"\nWhere a native step goes at {n_host} envs (random actions, 10 steps): {hs['total']:.1f} ms = batched "
           f"Solver.step {hs['solver']:.1f} ms ({100 * hs['solver'] / hs['total']:.0f} %) + reset-motion physics "
           f"(reset solvers) {hs['resets']:.1f} ms ({100 * hs['resets'] / hs['total']:.0f} %) + everything outside "
           f"physics (task evaluation, observations, infos, reset draws) {rest:.1f} ms "
           f"({100 * rest / hs['total']:.0f} %).\n")
+    if a.backends_only:
+        nat16, sub16 = by.get((16, "native ClothDragVectorEnv")), by.get((16, "SB3 SubprocVecEnv"))
+        if nat16 and sub16:
+            print(f"Issue 14's targets at 16 envs: ≥ 5 000 env-steps/s → {nat16:,.0f}; ≥ 3× SB3 SubprocVecEnv → "
+                  f"{nat16 / sub16:.1f}×; everything outside physics ≤ 15 % of a step → "
+                  f"{100 * rest / hs['total']:.0f} % (reset-motion physics {100 * hs['resets'] / hs['total']:.0f} %).")
+        run.finish(a.md)
+        return
 
     batches = (1, 16, 64)
     med, springs, sub = bench_kernel(batches, repeats)
