@@ -95,3 +95,20 @@ def test_solver_uses_the_bound_it_is_given():
     assert both.substeps == stiff_only.substeps > s.substeps
     with pytest.raises(ValueError, match="bound"):
         Solver(scene, 0.05, bound="eigen")
+
+
+def test_bounds_are_solved_once_per_model_and_cloth(monkeypatch):
+    from cloth_env.sim import bounds
+
+    model = build_grid_cloth(6, 6)
+    calls = []
+    real = bounds._largest
+    monkeypatch.setattr(bounds, "_largest", lambda a: calls.append(1) or real(a))
+    ones, stiff = np.ones((1, 3)), np.array([[2.0, 1.0, 1.0]])
+    first = spectral_bounds(model, 0.1, ones, ones, np.ones(1))
+    assert len(calls) == 2  # stiffness and dashpots
+    again = spectral_bounds(model, 0.5, np.repeat(ones, 4, 0), np.repeat(ones, 4, 0), np.ones(4))
+    assert len(calls) == 2  # same cloth, other drag: cached
+    np.testing.assert_allclose(again[1], np.full(4, first[1][0] + 0.4))
+    spectral_bounds(model, 0.1, stiff, ones, np.ones(1))
+    assert len(calls) == 4  # a new cloth is solved

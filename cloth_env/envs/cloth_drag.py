@@ -155,13 +155,23 @@ class ClothDragEnv(gym.Env):
     :class:`~cloth_env.envs.task.TaskConfig` is a keyword (grid ``rows``/``cols``, ``size``,
     ``mass``, ``pin_height``, spring ``stiffness``/``damping`` per family, ``sphere_center``,
     ``sphere_radius``, ``friction``, tearing ``max_force``, ``drag``, ``wind``/``gust_std``/
-    ``gust_tau``, ``dt``, ``substeps``, ``integrator``, ``max_handle_speed``, workspace, start
-    noise, reward weights), plus ``observe_velocities``, ``observe_sphere``,
+    ``gust_tau``, ``dt``, ``substeps``, ``integrator``, ``substep_bound``, ``substep_safety``,
+    ``dtype``, ``max_handle_speed``, workspace, start noise, reward weights), plus ``observe_velocities``, ``observe_sphere``,
     ``terminate_on_success``, ``horizon``, ``observe_time``, ``render_size`` (W, H pixels) and ``target`` (an (N, 3) array that
     replaces the scripted target drape). ``max_force`` is per spring: a coarser grid has longer
     springs that carry more force at the same cloth tension, so scale it with the grid spacing
     (e.g. 4.5 N for 6 × 6); the env warns when its start or target drape is already torn.
     Subprocess workers started with ``spawn`` need the id ``"cloth_env:ClothDrag-v0"``.
+
+    ## Speed settings
+    The defaults are the physics every reported result was measured with. Three keywords trade
+    a change of the trajectories (not of the task) for speed, each measured in the docs'
+    performance page: ``substep_bound="spectral"`` with ``substep_safety=0.9`` (54 instead of 125
+    substeps per control step for v0, 79 instead of 185 for v1; 0.9 passed the extreme cases and
+    the soak, 1.0 fails an extreme case), ``dtype="float32"`` (single-precision kernels) and
+    ``integrator=`` (e.g. ``"xpbd"`` for a near-inextensible cloth). Together the first two make the
+    native vector env ≈ 4× faster. The target drape is always computed with the env's own
+    settings, so scores stay comparable within one setting, not across settings.
 
     ## Variations
     ``variations="train"`` / ``"test"`` draws a scene per reset from a fixed set of scene

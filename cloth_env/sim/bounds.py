@@ -14,11 +14,15 @@ so their rows are removed: Dirichlet conditions) and of the dashpot rate λ_max(
   a torn spring subtracts a positive semi-definite term from L, and contacts are projections
   (they set positions and velocities; they add no stiffness).
 
-The spectral bound takes a dense symmetric eigen-solve of an ``n_free × n_free`` matrix (≈5 ms
-for a 16×16 cloth); above :data:`DENSE_LIMIT` free particles it falls back to Gershgorin.
+The spectral bound takes a dense symmetric eigen-solve of an ``n_free × n_free`` matrix (≈10 ms
+for a 16×16 cloth); above :data:`DENSE_LIMIT` free particles it falls back to Gershgorin. Results
+are cached per model and per distinct cloth (material scales), because the vector env builds
+reset solvers and re-parameterises cloths on every reset.
 """
 
 from __future__ import annotations
+
+import weakref
 
 import numpy as np
 
@@ -26,6 +30,9 @@ from .model import FAMILIES, ClothModel
 
 BOUNDS = ("gershgorin", "spectral")
 DENSE_LIMIT = 2500  # free particles: above it the O(n³) eigen-solve costs seconds
+# model → (stiffness Laplacians, dashpot Laplacians, {scales bytes: (ω_max, dashpot rate)}).
+# Models are immutable and hash by identity, so the cache dies with its model.
+_CACHE: "weakref.WeakKeyDictionary[ClothModel, tuple]" = weakref.WeakKeyDictionary()
 
 
 def _scaled_family_laplacians(model: ClothModel, per_spring: np.ndarray) -> np.ndarray:
@@ -65,19 +72,19 @@ def spectral_bounds(model: ClothModel, drag: float | None, stiffness_scale: np.n
     if nf > DENSE_LIMIT:
         from .params import ClothParams, cloth_bounds
         return cloth_bounds(model, drag, ClothParams(stiffness_scale, damping_scale, mass_scale))
-    lk = _scaled_family_laplacians(model, model.stiffness)
-    lc = _scaled_family_laplacians(model, model.damping)
+    if model not in _CACHE:
+        _CACHE[model] = (_scaled_family_laplacians(model, model.stiffness),
+                         _scaled_family_laplacians(model, model.damping), {})
+    lk, lc, seen = _CACHE[model]
     omega, c = np.empty(b), np.empty(b)
-    # Variation sets repeat few distinct cloths in a batch; solve each distinct one once.
-    seen: dict[bytes, tuple[float, float]] = {}
     for r in range(b):
-        key = np.concatenate([stiffness_scale[r], damping_scale[r], mass_scale[r:r + 1]]).tobytes()
+        key = np.concatenate([stiffness_scale[r], damping_scale[r], mass_scale[r:r + 1]]).astype(float).tobytes()
         if key not in seen:
             w2 = _largest(np.tensordot(stiffness_scale[r], lk, 1)) / mass_scale[r]
             cr = _largest(np.tensordot(damping_scale[r], lc, 1)) / mass_scale[r]
-            seen[key] = (float(np.sqrt(max(w2, 0.0))), max(cr, 0.0) + drag)
+            seen[key] = (float(np.sqrt(max(w2, 0.0))), max(cr, 0.0))
         omega[r], c[r] = seen[key]
-    return omega, c
+    return omega, c + drag
 
 
 def model_bounds(model: ClothModel, drag: float | None, bound: str) -> tuple[float, float]:
