@@ -38,6 +38,15 @@ from cloth_env.sim._kernels.integrators import run_semi_implicit_generic
 # The solver's semi_implicit may run on a specialised grid kernel; this extra entry runs the same
 # method on the general-mesh kernels the other integrators use, to separate method from kernel.
 GENERIC = "semi_implicit (mesh kernels)"
+# The same method in single precision (Solver(dtype="float32"), the grid path): a variant of the
+# solver's settings, not an integrator of its own.
+FLOAT32 = "semi_implicit (float32)"
+VARIANTS = {FLOAT32: dict(integrator="semi_implicit", dtype="float32")}
+
+
+def solver_kwargs(name: str) -> dict:
+    """Solver keywords of a sweep entry: an integrator name or one of :data:`VARIANTS`."""
+    return dict(VARIANTS.get(name, {"integrator": name}))
 
 
 def register_generic() -> None:
@@ -53,6 +62,7 @@ T_END = 1.0
 SWEEP = {
     "semi_implicit": (80, 160, 320, 640, 1280, 2560, 5120),
     GENERIC: (80, 320, 1280),
+    FLOAT32: (80, 160, 320, 640, 1280, 2560, 5120),
     "explicit_euler": (640, 1280, 2560),
     "verlet": (80, 160, 320, 640, 1280),
     "rk4": (40, 80, 160, 320),
@@ -64,6 +74,7 @@ SWEEP = {
 DRAG_SWEEP = {
     "semi_implicit": (None, 80),
     GENERIC: (80, 1280),
+    FLOAT32: (None, 80),
     "explicit_euler": (640, 2560),
     "verlet": (80, 1280),
     "rk4": (40, 320),
@@ -100,7 +111,7 @@ def smooth_scene(rows: int = 16, cols: int = 16) -> Scene:
 
 def simulate(scene: Scene, integrator: str, substeps: int, t_end: float = T_END):
     """Run ``t_end`` seconds from rest; return the final state and the wall time of the run (s)."""
-    solver = Solver(scene, DT, substeps=substeps, integrator=integrator)
+    solver = Solver(scene, DT, substeps=substeps, **solver_kwargs(integrator))
     state = solver.make_state()
     start = time.perf_counter()
     for _ in range(int(round(t_end / DT))):
@@ -208,7 +219,7 @@ def drag_comparison(sweep: dict, ref_substeps: int, log=print):
     m = scene.model
 
     def run(name, n, steps):
-        solver = Solver(scene, cfg.dt, substeps=n, integrator=name, on_nonfinite="flag")
+        solver = Solver(scene, cfg.dt, substeps=n, on_nonfinite="flag", **solver_kwargs(name))
         st = start.copy()
         index = np.zeros((), dtype=np.int64)
         t0 = time.perf_counter()
@@ -311,7 +322,7 @@ def main(argv=None) -> None:
     for name, o in fitted.items():
         subs = ORDER_SWEEP.get(name)
         cell = f"{small[name][0]:.2f} ({DT / subs[0]:.2g}–{DT / subs[-1]:.2g} s)" if subs else "—"
-        lines.append(f"| {name} | {o:.2f} | {cell} | {INTEGRATORS[name].order} |")
+        lines.append(f"| {name} | {o:.2f} | {cell} | {INTEGRATORS[solver_kwargs(name)['integrator']].order} |")
     lines += ["", "Time to reach a given error, relative to semi-implicit Euler (< 1 = faster; "
               "nan = no run that accurate; a method whose coarsest stable run is already more "
               "accurate is charged that run's time):", "",

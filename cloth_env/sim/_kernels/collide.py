@@ -168,6 +168,19 @@ def collide_point(px, py, pz, vx, vy, vz, planes, spheres, capsules, boxes, b=0)
     return px, py, pz, vx, vy, vz
 
 
+@njit_inline
+def collide_particle(p, x, v, planes, spheres, capsules, boxes, cloth):
+    """Resolve the contacts of particle ``p`` (of cloth ``cloth``) in place."""
+    px, py, pz, vx, vy, vz = collide_point(x[p, 0], x[p, 1], x[p, 2], v[p, 0], v[p, 1], v[p, 2],
+                                           planes, spheres, capsules, boxes, cloth)
+    x[p, 0] = px
+    x[p, 1] = py
+    x[p, 2] = pz
+    v[p, 0] = vx
+    v[p, 1] = vy
+    v[p, 2] = vz
+
+
 @njit_parallel
 def collide(x, v, inv_mass, planes, spheres, capsules, boxes, n_per=1):
     """Resolve contacts of every free particle in place (kinematic particles are left alone).
@@ -177,11 +190,4 @@ def collide(x, v, inv_mass, planes, spheres, capsules, boxes, n_per=1):
     """
     for p in prange(x.shape[0]):
         if inv_mass[p] > 0.0:
-            px, py, pz, vx, vy, vz = collide_point(x[p, 0], x[p, 1], x[p, 2], v[p, 0], v[p, 1], v[p, 2],
-                                                   planes, spheres, capsules, boxes, p // n_per)
-            x[p, 0] = px
-            x[p, 1] = py
-            x[p, 2] = pz
-            v[p, 0] = vx
-            v[p, 1] = vy
-            v[p, 2] = vz
+            collide_particle(p, x, v, planes, spheres, capsules, boxes, p // n_per)

@@ -31,7 +31,7 @@ Damping, implicitly and exactly, with a constant matrix:
 Kinematic particles (inverse mass 0: pins, the handle) are eliminated: their rows and columns of
 the matrix are the identity, their value the commanded position ``x_n + h v``, and their coupling
 ``h² w_s x_q`` moves to the right-hand side of their free neighbours. After the iterations
-``v = (x − x_n)/h`` on free particles, then contacts (:func:`.collide.collide_point`) as the other
+``v = (x − x_n)/h`` on free particles, then contacts (:func:`.collide.collide_particle`) as the other
 integrators do.
 
 The matrix is factored (banded Cholesky, bandwidth ``max |a − b|`` over springs: ``2·cols`` for a
@@ -60,7 +60,7 @@ import math
 import numpy as np
 
 from .._jit import njit, njit_parallel, prange
-from .collide import collide_point
+from .collide import collide_particle
 
 CHEBYSHEV_GAMMA = 0.9
 
@@ -362,17 +362,9 @@ def run_projective(n_sub, dt, x, v, alive, si, sj, rest, k, nu, mass, inv_mass, 
             _substep(c, dt, x, v, alive, si, sj, rest, k, nu, mass, inv_mass, gravity, drag, wind, n_per,
                      s_per, iterations, rho, bw, Lb, Ut, inv_diag, xn[c], base[c], r[c], xprev[c])
             if planes is not None or spheres is not None or capsules is not None or boxes is not None:
-                for i in range(n_per):
-                    p = c * n_per + i
+                for p in range(c * n_per, (c + 1) * n_per):
                     if inv_mass[p] > 0.0:
-                        px, py, pz, vx, vy, vz = collide_point(x[p, 0], x[p, 1], x[p, 2], v[p, 0], v[p, 1],
-                                                               v[p, 2], planes, spheres, capsules, boxes, c)
-                        x[p, 0] = px
-                        x[p, 1] = py
-                        x[p, 2] = pz
-                        v[p, 0] = vx
-                        v[p, 1] = vy
-                        v[p, 2] = vz
+                        collide_particle(p, x, v, planes, spheres, capsules, boxes, c)
 
 
 def bandwidth(springs: np.ndarray) -> int:
