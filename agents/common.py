@@ -26,6 +26,9 @@ import cloth_env  # noqa: F401  (registers ClothDrag-v0, also inside spawned vec
 AGENTS_DIR = Path(__file__).resolve().parent
 DEFAULT_HYPERPARAMS = AGENTS_DIR / "hyperparams" / "ppo.yml"
 DEFAULT_ENV_ID = "ClothDrag-v0"
+# What `python -m agents.train_ppo` trains with no flags: the benchmark id, whose registered defaults
+# are the recipe (so no --env-kwargs), with its entry of ppo.yml. The other scripts keep v0.
+TRAIN_ENV_ID = "ClothDrag-v1"
 
 # Files of a run directory (written by train_ppo, read by evaluate / enjoy / plot_curves).
 MODEL_FILE = "model.zip"

@@ -1,4 +1,4 @@
-"""Train Stable-Baselines3 PPO on ClothDrag-v0 (or any registered env id).
+"""Train Stable-Baselines3 PPO on ClothDrag-v1 (default), ClothDrag-v0 or any registered env id.
 
 Hyperparameters come from ``agents/hyperparams/ppo.yml`` (rl-baselines3-zoo format, keyed by env id);
 command-line flags override them. Each run directory holds::
@@ -9,12 +9,13 @@ command-line flags override them. Each run directory holds::
 
 Examples::
 
-    python -m agents.train_ppo --total-timesteps 200000 --run-name quickstart
+    python -m agents.train_ppo                      # ClothDrag-v1, its ppo.yml entry: 1 M steps
+    python -m agents.train_ppo --env ClothDrag-v0 --total-timesteps 200000 --run-name quickstart
     python -m agents.train_ppo --env-kwargs rows=6 cols=6 --total-timesteps 2000 --n-envs 2
     python -m agents.train_ppo --resume runs/quickstart --total-timesteps 400000
     # pixels: depth images, CnnPolicy, 2 stacked frames (agents/hyperparams/ppo_pixels.yml, docs/training.md)
     python -m agents.train_ppo --env ClothDrag-v1 --conf agents/hyperparams/ppo_pixels.yml \
-        --env-kwargs obs_mode=depth image_size=[64,64] --time-limit 30
+        --env-kwargs obs_mode=depth 'image_size=[64,64]' --time-limit 30
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ from agents import common
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m agents.train_ppo", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--env", default=common.DEFAULT_ENV_ID, help="registered Gymnasium env id")
+    p.add_argument("--env", default=common.TRAIN_ENV_ID, help="registered Gymnasium env id")
     p.add_argument("--seed", type=int, default=0, help="seed of PPO and of the env workers")
     p.add_argument("--total-timesteps", type=int, default=None,
                    help="env steps to train (default: n_timesteps of the hyperparameter entry); "

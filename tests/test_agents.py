@@ -166,7 +166,7 @@ def test_init_from_fine_tunes_with_another_reward(cloth_run, tmp_path):
     from stable_baselines3 import PPO
 
     new_env = {**TINY, "reward_mode": "log_progress"}
-    argv = ["--init-from", str(cloth_run), "--env-kwargs", json.dumps(new_env), "--n-envs", "1",
+    argv = ["--init-from", str(cloth_run), "--env", "ClothDrag-v0", "--env-kwargs", json.dumps(new_env), "--n-envs", "1",
             "--vec", "dummy", "--total-timesteps", "64", "--params", "n_steps=64", "batch_size=64",
             "n_epochs=1", "learning_rate=0.0", "gamma=0.999", "--eval-freq", "0", "--save-freq", "0",
             "--log-dir", str(tmp_path), "--no-progress-bar"]
@@ -240,3 +240,14 @@ def test_reward_audit_rescoring_matches_the_env_rewards(cloth_run):
         reward_audit.audit(["--modes", "final"])
     with pytest.raises(ValueError, match="--gammas"):
         reward_audit.audit(["--gammas", "0"])
+
+
+def test_no_flag_training_is_the_benchmark_recipe():
+    """`python -m agents.train_ppo` with no flags: ClothDrag-v1 (its registered defaults are the
+    recipe) with the v1 entry of ppo.yml, 16 native envs, 1 M steps."""
+    args = train_ppo.build_parser().parse_args([])
+    assert args.env == "ClothDrag-v1" and args.env_kwargs is None
+    assert str(args.conf) == str(common.DEFAULT_HYPERPARAMS)
+    entry = common.load_hyperparams(args.env)
+    assert entry["n_envs"] == 16 and float(entry["n_timesteps"]) == 1e6 and entry["policy"] == "MlpPolicy"
+    assert common.resolve_vec(args.env, args.vec) == "native"

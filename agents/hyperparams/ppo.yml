@@ -39,7 +39,8 @@ ClothDrag-v0:
   policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
 
 # The benchmark id: its registered defaults are the task settings the v0 entry above trains with
-# (0.5 m/s, log_progress, horizon 150, observe_time), so no --env-kwargs are needed.
+# (0.5 m/s, log_progress, horizon 150, observe_time), so no --env-kwargs are needed;
+# `python -m agents.train_ppo` with no flags trains this entry.
 ClothDrag-v1:
   normalize: "{'norm_obs': True, 'norm_reward': True}"
   n_envs: 16

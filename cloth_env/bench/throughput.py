@@ -381,9 +381,11 @@ def main(argv=None) -> None:
         print(f"| native / {other} | " + " | ".join(cells) + " |")
 
     n_host = 16 if 16 in nums else max(nums)
-    hs = host_share(n_host, kwargs=kwargs)
+    host_steps = 300  # long enough to include autoresets (random actions tear within ~20 steps)
+    host_share(n_host, steps=20, kwargs=kwargs)  # warm-up: reset solvers of every batch size
+    hs = host_share(n_host, steps=host_steps, kwargs=kwargs)
     rest = hs["total"] - hs["solver"] - hs["resets"]
-    print(f"\nWhere a native step goes at {n_host} envs (random actions, 10 steps): {hs['total']:.1f} ms = batched "
+    print(f"\nWhere a native step goes at {n_host} envs (random actions, {host_steps} steps): {hs['total']:.1f} ms = batched "
           f"Solver.step {hs['solver']:.1f} ms ({100 * hs['solver'] / hs['total']:.0f} %) + reset-motion physics "
           f"(reset solvers) {hs['resets']:.1f} ms ({100 * hs['resets'] / hs['total']:.0f} %) + everything outside "
           f"physics (task evaluation, observations, infos, reset draws) {rest:.1f} ms "
@@ -392,8 +394,9 @@ def main(argv=None) -> None:
         nat16, sub16 = by.get((16, "native ClothDragVectorEnv")), by.get((16, "SB3 SubprocVecEnv"))
         if nat16 and sub16:
             print(f"Issue 14's targets at 16 envs: ≥ 5 000 env-steps/s → {nat16:,.0f}; ≥ 3× SB3 SubprocVecEnv → "
-                  f"{nat16 / sub16:.1f}×; everything outside physics ≤ 15 % of a step → "
-                  f"{100 * rest / hs['total']:.0f} % (reset-motion physics {100 * hs['resets'] / hs['total']:.0f} %).")
+                  f"{nat16 / sub16:.1f}×; task evaluation, observations and reset motion ≤ 15 % of a step → "
+                  f"{100 * (rest + hs['resets']) / hs['total']:.0f} % ({100 * rest / hs['total']:.0f} % outside "
+                  f"physics + {100 * hs['resets'] / hs['total']:.0f} % reset-motion physics).")
         run.finish(a.md)
         return
 
