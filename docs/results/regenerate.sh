@@ -33,6 +33,15 @@ run stability  env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.stability
 run accuracy   env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.accuracy --quick --out $R/accuracy_quick
 run projective env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.projective --quick --md $R/projective.md
 run vs_rev     env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.vs_rev 7 --cpu --md $R/vs_rev.md
+# Issue 14: the speed levers, the fast setting's backends, float32, the stiff cloth, the margin.
+FAST='{"substep_bound": "spectral", "substep_safety": 0.9, "dtype": "float32"}'
+run levers     python -m cloth_env.bench.levers --tree "before lever 3=33c0922" --md $R/levers.md
+run levers_v1  python -m cloth_env.bench.levers --env-id ClothDrag-v1 --md $R/levers_v1.md
+run stiff      python -m cloth_env.bench.levers --env-id ClothDrag-v1 --repeats 5 --configs "$(cat docs/examples/stiff_configs.json)" --md $R/stiff.md
+run throughput_fast python -m cloth_env.bench.throughput --backends-only --num-envs 1 4 16 64 --repeats 5 --env-steps 3200 --env-kwargs "$FAST" --md $R/throughput_fast.md
+run precision  python -m cloth_env.bench.precision --md $R/precision.md
+run cases_fast python -m cloth_env.bench.stability --cases-only --bound spectral --safety 0.9 --integrators semi_implicit verlet rk4 explicit_euler --out /tmp/stab --md $R/stability_cases_fast.md
+run cases_s10  python -m cloth_env.bench.stability --cases-only --bound spectral --safety 1.0 --integrators semi_implicit verlet rk4 explicit_euler --out /tmp/stab --md $R/stability_cases_s10.md
 # Doc examples: the page shows the script (snippet) and this output.
 W="python -m cloth_env.bench._report"
 run ex_sim     $W --md $R/simulator_quickstart.md --code -- python docs/examples/simulator_quickstart.py
@@ -47,6 +56,9 @@ for f in ppo_results ppo_q_results ppo_finetune_results ppo_aligned_results ppo_
     run "$f" python -m agents.evaluate --from-json docs/$f.json --md $R/$f.md
 done
 run rllib_eval python -m agents.evaluate --from-json docs/rllib/eval.json --md $R/rllib_eval.md
+run soak_fast_total $W --md $R/soak_fast_totals.md -- python docs/examples/soak_totals.py docs/soak/fast_seed_0.log docs/soak/fast_seed_1000000.log
+run ppo_px     python -m agents.evaluate --from-json docs/ppo_px_results.json --md $R/ppo_px_results.md
+run ppo_v1n    python -m agents.evaluate --from-json docs/ppo_v1n_results.json --md $R/ppo_v1n_results.md
 run soak_total $W --md $R/soak_totals.md -- python docs/examples/soak_totals.py docs/soak/seed_0.log docs/soak/seed_1000000.log docs/soak/seed_2000000.log
 run per_episode $W --md $R/ppo_per_episode.md -- python docs/examples/ppo_per_episode.py docs/ppo_results.json
 # (docs/results/stored/*.md: tables no output file holds, cut from the README by docs/results/stored/extract.sh)
