@@ -50,13 +50,16 @@ def _worker(env_id: str, kwargs: dict, num_envs: int, steps: int, fine_substeps:
     import warnings
 
     warnings.filterwarnings("ignore", category=DeprecationWarning)
-    warnings.filterwarnings("ignore", message=".*springs tore", category=UserWarning)
     import gymnasium as gym
 
     import cloth_env  # noqa: F401
     from cloth_env.envs import task
 
-    venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+    # The env computes (and caches) its target drape when it is made: record the tear warning there.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+    torn = any("springs tore" in str(w.message) and "reference run" in str(w.message) for w in caught)
     venv.reset(seed=0)
     rng = np.random.default_rng(0)
     low, high = venv.single_action_space.low, venv.single_action_space.high
@@ -65,10 +68,7 @@ def _worker(env_id: str, kwargs: dict, num_envs: int, steps: int, fine_substeps:
         venv.step(a)
     u = venv.unwrapped
     cfg = u.cfg
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        drape = task.reference_drape(cfg)
-    torn = any("springs tore" in str(w.message) for w in caught)
+    drape = task.reference_drape(cfg)
     fine = {**cfg.to_dict(), "integrator": "semi_implicit", "substeps": None,
             **({"dtype": "float64"} if "dtype" in cfg.to_dict() else {})}
     need = task.make_solver(task.TaskConfig(**fine)).substeps
