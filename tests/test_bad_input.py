@@ -453,6 +453,8 @@ BAD_STEP = {
     "state_in": [Bad("state", T), Bad(None, T), Bad("other", V, None, "state")],
     "state_out": [Bad("state", T), Bad("other", V, None, "state")],
     "control": [Bad("control", T), Bad({"handle_velocity": (0.0, 0.0, 0.0)}, T), Bad((0.0, 0.0, 0.0), T)],
+    # a single-cloth solver takes no per-cloth steps (batched ones: tests/test_kernels_grid.py)
+    "steps": [Bad(np.ones(1, dtype=np.int64), V), Bad("abc", T), Bad([1.0], T), Bad(2, V)],
 }
 BAD_DIAGNOSTICS = {
     "model": [("model", T), (None, T), ("other", V, None, "state")],

@@ -136,9 +136,9 @@ def test_no_float64_in_the_float32_kernels():
         assert type(v) is np.float32
     # The driver was compiled for float32 buffers and a float32 step.
     sigs = [s for s in grid.run_semi_implicit_grid.signatures
-            if s[3] == numba.float32 and s[12].dtype.dtype == numba.float32]
+            if s[4] == numba.float32 and s[13].dtype.dtype == numba.float32]
     assert sigs, grid.run_semi_implicit_grid.signatures
-    assert (sigs[0][23].dtype, sigs[0][24], sigs[0][25].dtype) == (numba.float32,) * 3  # gravity, drag, wind
+    assert (sigs[0][24].dtype, sigs[0][25], sigs[0][26].dtype) == (numba.float32,) * 3  # gravity, drag, wind
     # Both passes, with tearing, drag, wind and every collider kind: no double anywhere, and
     # vectorised (float vectors).
     lo, hi = g.first, g.first + g.n_particles

@@ -131,3 +131,104 @@ def test_thread_groups_give_identical_results():
     out = [run_both(plain(model), 5, steps=2, threads=t)[0] for t in (1, 2)]
     np.testing.assert_array_equal(out[0].x, out[1].x)
     np.testing.assert_array_equal(out[0].v, out[1].v)
+
+
+def _in_two_threads(name: str) -> bool:
+    """Re-run test ``name`` in a fresh interpreter with two Numba threads if this one has one
+    (agents/ pins one for SB3 workers); True if it did (the caller returns)."""
+    if numba.config.NUMBA_NUM_THREADS >= 2:
+        return False
+    env = dict(os.environ, NUMBA_NUM_THREADS="2")
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", f"{__file__}::{name}"],
+                       env=env, capture_output=True, text=True)
+    assert r.returncode == 0 and " passed" in r.stdout, r.stdout + r.stderr
+    return True
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_per_cloth_steps_equal_repeated_steps_bit_for_bit(dtype):
+    """``Solver.step(steps=...)``: cloth i advances steps[i] control steps in one call, exactly as
+    steps[i] calls would; a cloth with 0 steps is not touched (not even its handle's velocity).
+    Both thread counts (1 group; groups dealt by ``balance``) and both substep parities."""
+    if _in_two_threads(f"test_per_cloth_steps_equal_repeated_steps_bit_for_bit[{dtype}]"):
+        return
+    from cloth_env.sim.state import ClothState
+
+    scene = everything(build_grid_cloth(6, 6, width=0.3, height=0.3))
+    steps = np.array([0, 1, 4, 2, 0, 3, 1])
+    b = steps.size
+    base = Solver(scene, dt=0.01).substeps
+    before_threads = numba.get_num_threads()
+    try:
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            for sub in (base, base + 1):
+                sol = Solver(scene, dt=0.01, batch=b, substeps=sub, dtype=dtype)
+                st = sol.make_state()
+                rng = np.random.default_rng(sub)
+                st.v[...] = rng.normal(0.0, 0.3, st.v.shape)
+                start = st.copy()
+                hv = rng.normal(0.0, 1.5, (b, 3))
+                info = sol.step(st, control=Control(handle_velocity=hv), steps=steps)
+                for i in range(b):
+                    one = Solver(scene, dt=0.01, batch=1, substeps=sub, dtype=dtype)
+                    s1 = ClothState(x=start.x[i:i + 1].copy(), v=start.v[i:i + 1].copy(),
+                                    alive=start.alive[i:i + 1].copy(), t=start.t[i:i + 1].copy())
+                    torn = 0
+                    for _ in range(steps[i]):
+                        torn += int(one.step(s1, control=Control(handle_velocity=hv[i:i + 1])).torn[0])
+                    for name in ("x", "v", "alive", "t"):
+                        np.testing.assert_array_equal(getattr(st, name)[i], getattr(s1, name)[0],
+                                                      err_msg=f"{name} of cloth {i}, {threads} threads")
+                    assert info.torn[i] == torn
+                assert info.finite.all() and info.torn.sum() > 0  # tearing is exercised
+                for i in np.flatnonzero(steps == 0):
+                    np.testing.assert_array_equal(st.v[i], start.v[i])
+    finally:
+        numba.set_num_threads(before_threads)
+
+
+def test_balance_deals_every_cloth_once_and_evens_the_load():
+    from cloth_env.sim._kernels.grid import balance
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        n, g = int(rng.integers(1, 40)), int(rng.integers(1, 5))
+        counts = rng.choice(np.array([0, 54, 270]), n)
+        order, groups = np.empty(n, dtype=np.int64), np.empty(g + 1, dtype=np.int64)
+        balance(counts, g, order, groups)
+        assert groups[0] == 0 and groups[-1] == n and np.all(np.diff(groups) >= 0)
+        assert sorted(order.tolist()) == list(range(n))
+        loads = [int(counts[order[groups[q]:groups[q + 1]]].sum()) for q in range(g)]
+        assert max(loads) - min(loads) <= counts.max()  # greedy, longest first: within one cloth
+        for q in range(g):
+            assert np.all(np.diff(order[groups[q]:groups[q + 1]]) > 0)
+
+
+def test_kernel_counts_tears_and_flags_non_finite_cloths():
+    scene = everything(build_grid_cloth(6, 6, width=0.3, height=0.3))
+    sol = Solver(scene, dt=0.01, batch=3, on_nonfinite="flag")
+    st = sol.make_state()
+    st.x[1, 7, 2] = np.nan
+    before = st.alive.copy()
+    info = sol.step(st, control=Control(handle_velocity=np.array([[3.0, 0, 0], [0, 0, 0], [0, 0, 0]])))
+    np.testing.assert_array_equal(info.torn, (before != st.alive).sum(axis=1))
+    assert info.torn[0] > 0
+    np.testing.assert_array_equal(info.finite, [True, False, True])
+    info = sol.step(st, steps=np.array([1, 0, 0]))  # a cloth that does not step is still checked
+    np.testing.assert_array_equal(info.finite, [True, False, True])
+
+
+def test_bad_steps_raise_with_the_argument_named():
+    scene = plain(build_grid_cloth(4, 4, width=0.3, height=0.3))
+    sol = Solver(scene, dt=0.01, batch=3)
+    st = sol.make_state()
+    for bad, err in (([1, 2], ValueError), ([1, -1, 0], ValueError), ([1.0, 2.0, 1.0], TypeError),
+                     ("abc", TypeError), ([[1, 1, 1]], ValueError)):
+        with pytest.raises(err, match="steps"):
+            sol.step(st, steps=bad)
+    for other in (Solver(scene, dt=0.01), Solver(scene, dt=0.01, batch=3, integrator="rk4")):
+        assert not other.per_cloth_steps
+        with pytest.raises(ValueError, match="steps must be None"):
+            other.step(other.make_state(), steps=np.ones(3, dtype=np.int64))
+    assert sol.per_cloth_steps

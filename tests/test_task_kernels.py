@@ -147,6 +147,12 @@ def test_evaluate_equals_numpy_and_single_equals_batch(scene):
         for key in old:
             _exact(new[key], old[key], key)
         assert new["destroyed"][3] and new["coverage"].max() > 0.3
+    fast = task.BatchMetrics(cfg, m.springs, m.rest_length, handle, task.cap_directions())
+    new = fast(x, alive, torn_step, torn_total, np.repeat(task.reference_drape(cfg)[None], b, 0), prev,
+               *spheres)
+    old = task.evaluate(*args, *spheres)
+    for key in old:  # the vector env's checked-once path
+        _exact(new[key], old[key], key)
     for i in (0, 3, 17):  # the single env's call: no batch axis
         one = task.evaluate(x[i], alive[i], torn_step[i], torn_total[i], cfg, task.reference_drape(cfg),
                             m.springs, m.rest_length, handle, task.cap_directions(), prev[i],

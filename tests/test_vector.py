@@ -51,8 +51,10 @@ def test_make_vec_vector_entry_point_returns_native_env():
 
 # KW is deliberately tear-prone (that is what makes terminations happen), target included.
 @pytest.mark.filterwarnings("ignore:ClothDrag.*tore in the scripted reference")
-@pytest.mark.parametrize("extra", [{}, dict(reward_mode="log_progress", horizon=5, observe_time=True)],
-                         ids=["default", "progress_horizon"])  # progress: needs the previous step
+@pytest.mark.parametrize("extra", [{}, dict(reward_mode="log_progress", horizon=5, observe_time=True),
+                                   dict(integrator="verlet")],
+                         ids=["default", "progress_horizon", "verlet"])  # progress: needs the previous step
+# (verlet: no per-cloth steps, so autoresets run the start motion on separate reset solvers)
 def test_same_as_sync_vector_env_across_autoresets_terminations_and_instability(extra):
     n, steps = 4, 7
     native, sync = pair(n, steps, **extra)
@@ -63,10 +65,12 @@ def test_same_as_sync_vector_env_across_autoresets_terminations_and_instability(
     rng = np.random.default_rng(5)
     done_count = np.zeros(n, int)
     terminated_seen = np.zeros(n, bool)
+    injected = False
     for t in range(40):
         a = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
         a[1] = (1.0, 0.0, 0.3)  # sub-env 1 yanks the cloth away from the pin: tears, gets destroyed
-        if t == 23:  # sub-env 2 becomes non-finite in both
+        if t >= 23 and not injected and not native.unwrapped._autoreset[2]:
+            injected = True  # sub-env 2 becomes non-finite in both (not in a step that resets it)
             native.unwrapped.state.x[2, 4, 0] = np.nan
             sync.envs[2].unwrapped.state.x[4, 0] = np.nan
         r1, r2 = native.step(a), sync.step(a)
@@ -80,7 +84,9 @@ def test_same_as_sync_vector_env_across_autoresets_terminations_and_instability(
         terminated_seen |= r1[2]
         assert np.all(np.isfinite(r1[0])) and np.all(np.isfinite(r1[1]))
     assert done_count.min() >= 3  # several autoresets in every sub-env
-    assert terminated_seen[1] and terminated_seen[2]  # destroyed, unstable
+    assert terminated_seen[1] and terminated_seen[2], terminated_seen  # destroyed, unstable
+    # the start motion ran inside the batch call where the solver can, on reset solvers otherwise
+    assert bool(native.unwrapped._reset_solvers) == (not native.unwrapped.solver.per_cloth_steps)
     native.close()
     sync.close()
 

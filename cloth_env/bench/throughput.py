@@ -289,22 +289,30 @@ def bench_features(n, repeats, steps):
 
 
 def host_share(n, steps=10, kwargs=None):
-    """Where a native step's time goes: physics (every ``Solver.step``: the batched one, and the
-    reset solvers' of the start motion of autoresetting sub-envs) and the rest (task evaluation,
-    observations, infos, the resets' draws and bookkeeping). Times every Solver.step, so the split
-    holds however the env arranges its calls."""
+    """Where a native step's time goes (ms per vector step): ``solver``, every ``Solver.step`` of
+    the batch (on the grid path it also runs autoresetting sub-envs' whole start motion);
+    ``reset_in_batch``, the part of it that the steps with an autoreset take beyond the steps
+    without (their mean difference × how often they occur, so measured, not modelled);
+    ``resets``, the separate reset solvers' (paths without per-cloth steps); ``total``. The
+    rest is outside physics (task evaluation, observations, infos, reset draws, bookkeeping)."""
     from cloth_env.envs.vector import ClothDragVectorEnv
     from cloth_env.sim import Solver
 
     env = ClothDragVectorEnv(n, **(kwargs or {}))
     env.reset(seed=0)
     spent = {"solver": 0.0, "resets": 0.0}
+    calls = []  # (duration, any autoreset in this batch call)
     step = Solver.step
 
     def timed(self, *a, **k):
         t0 = time.perf_counter()
         out = step(self, *a, **k)
-        spent["solver" if self is env.solver else "resets"] += time.perf_counter() - t0
+        dt = time.perf_counter() - t0
+        if self is env.solver:
+            spent["solver"] += dt
+            calls.append((dt, k.get("steps") is not None))
+        else:
+            spent["resets"] += dt
         return out
 
     acts = np.random.default_rng(2).uniform(-1, 1, (steps + 1, n, 3))
@@ -312,13 +320,22 @@ def host_share(n, steps=10, kwargs=None):
     try:
         env.step(acts[0])
         spent.update(solver=0.0, resets=0.0)
+        calls.clear()
         t0 = time.perf_counter()
         for a in acts[1:]:
             env.step(a)
         total = time.perf_counter() - t0
     finally:
         Solver.step = step
-    return {k: 1e3 * v / steps for k, v in (("total", total), *spent.items())}
+    d = np.array([c[0] for c in calls])
+    with_reset = np.array([c[1] for c in calls], dtype=bool)
+    extra = 0.0
+    if with_reset.any() and (~with_reset).any():
+        extra = (float(np.mean(d[with_reset])) - float(np.mean(d[~with_reset]))) * int(with_reset.sum())
+    out = {k: 1e3 * v / steps for k, v in (("total", total), *spent.items())}
+    out["reset_in_batch"] = 1e3 * extra / steps
+    out["reset_steps"] = int(with_reset.sum())
+    return out
 
 
 # -- main -------------------------------------------------------------------------------------------
@@ -385,18 +402,22 @@ def main(argv=None) -> None:
     host_share(n_host, steps=20, kwargs=kwargs)  # warm-up: reset solvers of every batch size
     hs = host_share(n_host, steps=host_steps, kwargs=kwargs)
     rest = hs["total"] - hs["solver"] - hs["resets"]
-    print(f"\nWhere a native step goes at {n_host} envs (random actions, {host_steps} steps): {hs['total']:.1f} ms = batched "
-          f"Solver.step {hs['solver']:.1f} ms ({100 * hs['solver'] / hs['total']:.0f} %) + reset-motion physics "
-          f"(reset solvers) {hs['resets']:.1f} ms ({100 * hs['resets'] / hs['total']:.0f} %) + everything outside "
-          f"physics (task evaluation, observations, infos, reset draws) {rest:.1f} ms "
-          f"({100 * rest / hs['total']:.0f} %).\n")
+    pct = lambda v: 100 * v / hs["total"]  # noqa: E731
+    print(f"\nWhere a native step goes at {n_host} envs (random actions, {host_steps} steps, "
+          f"{hs['reset_steps']} with an autoreset): {hs['total']:.2f} ms = batched Solver.step "
+          f"{hs['solver']:.2f} ms ({pct(hs['solver']):.0f} %; of it, the start motion of autoresetting "
+          f"sub-envs ≈ {hs['reset_in_batch']:.2f} ms, {pct(hs['reset_in_batch']):.0f} %: steps with an autoreset "
+          f"take that much longer on average) + separate reset solvers {hs['resets']:.2f} ms "
+          f"({pct(hs['resets']):.0f} %) + everything outside physics (task evaluation, observations, infos, "
+          f"reset draws) {rest:.2f} ms ({pct(rest):.0f} %).\n")
     if a.backends_only:
         nat16, sub16 = by.get((16, "native ClothDragVectorEnv")), by.get((16, "SB3 SubprocVecEnv"))
         if nat16 and sub16:
+            reset = hs["resets"] + hs["reset_in_batch"]
             print(f"Issue 14's targets at 16 envs: ≥ 5 000 env-steps/s → {nat16:,.0f}; ≥ 3× SB3 SubprocVecEnv → "
                   f"{nat16 / sub16:.1f}×; task evaluation, observations and reset motion ≤ 15 % of a step → "
-                  f"{100 * (rest + hs['resets']) / hs['total']:.0f} % ({100 * rest / hs['total']:.0f} % outside "
-                  f"physics + {100 * hs['resets'] / hs['total']:.0f} % reset-motion physics).")
+                  f"{pct(rest):.0f} % outside the batched physics call; {pct(rest + reset):.0f} % counting the "
+                  f"reset motion's physics too ({pct(reset):.0f} %).")
         run.finish(a.md)
         return
 

@@ -10,9 +10,9 @@ formulas bit for bit (tests/test_task_kernels.py checks them against tests/naive
   order), so a dot within ``AMBIGUOUS`` of the threshold flags the cloth and the caller redoes
   that cloth with the NumPy formula: the booleans, hence the coverage, stay NumPy's exactly.
 
-Serial on purpose: a batch of 16 cloths is ~0.1 ms of work, about what a parallel region costs
-when the two cores are busy with the physics of other processes. Every parameter is an
-argument (``cache=True`` freezes globals).
+:func:`evaluate` is serial; :func:`evaluate_parallel` spreads a large batch over the threads
+(the vector env uses it from 8 cloths on), with the same arithmetic per cloth. Every parameter
+is an argument (``cache=True`` freezes globals).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from ..sim._jit import njit, njit_inline
+from ..sim._jit import njit, njit_inline, njit_parallel, prange
 
 AMBIGUOUS = 1e-9  # |dot - cos(cell)| below this: BLAS's rounding could decide (error ~1e-16)
 _PW_BLOCKSIZE = 128  # NumPy's pairwise-summation block (numpy/_core/src/umath/loops_utils.h.src)
@@ -178,6 +178,24 @@ def sphere_coverage(x, centers, reach, dirs, cos_cell, out, ambiguous):
 
 
 @njit
+def _cloth(x, ref, alive, b, springs, rest, handle_springs, centers, reach, dirs, cos_cell, scratch,
+           stack, covered, distance, coverage, strain, detached, ambiguous):
+    """Every metric of cloth ``b`` (``scratch``, ``stack``, ``covered``: its buffers)."""
+    distance[b] = _distance(x, ref, b, b if ref.shape[0] > 1 else 0, scratch, stack)
+    c = b if centers.shape[0] > 1 else 0
+    r = b if reach.shape[0] > 1 else 0
+    coverage[b], ambiguous[b] = _coverage(x, b, centers[c, 0], centers[c, 1], centers[c, 2],
+                                          reach[r], dirs, cos_cell, covered)
+    strain[b] = _strain(x, alive, b, springs, rest)
+    held = False
+    for s in handle_springs:
+        if alive[b, s] > 0.5:
+            held = True
+            break
+    detached[b] = not held
+
+
+@njit
 def evaluate(x, ref, alive, springs, rest, handle_springs, centers, reach, dirs, cos_cell,
              distance, coverage, strain, detached, ambiguous):
     """Every per-particle and per-spring metric of a step in one pass over the cloths: drape
@@ -187,15 +205,18 @@ def evaluate(x, ref, alive, springs, rest, handle_springs, centers, reach, dirs,
     stack = np.empty((64, 3), dtype=np.int64)
     covered = np.zeros(dirs.shape[0], dtype=np.bool_)
     for b in range(x.shape[0]):
-        distance[b] = _distance(x, ref, b, b if ref.shape[0] > 1 else 0, scratch, stack)
-        c = b if centers.shape[0] > 1 else 0
-        r = b if reach.shape[0] > 1 else 0
-        coverage[b], ambiguous[b] = _coverage(x, b, centers[c, 0], centers[c, 1], centers[c, 2],
-                                              reach[r], dirs, cos_cell, covered)
-        strain[b] = _strain(x, alive, b, springs, rest)
-        held = False
-        for s in handle_springs:
-            if alive[b, s] > 0.5:
-                held = True
-                break
-        detached[b] = not held
+        _cloth(x, ref, alive, b, springs, rest, handle_springs, centers, reach, dirs, cos_cell, scratch,
+               stack, covered, distance, coverage, strain, detached, ambiguous)
+
+
+@njit_parallel
+def evaluate_parallel(x, ref, alive, springs, rest, handle_springs, centers, reach, dirs, cos_cell,
+                      scratch, stack, covered, distance, coverage, strain, detached, ambiguous):
+    """:func:`evaluate` with the cloths spread over the threads; ``scratch`` (B, N), ``stack``
+    (B, 64, 3), ``covered`` (B, M): one row of buffers per cloth (allocated
+    by the caller, so no thread shares one). Same arithmetic per cloth, so the same bits."""
+    for i in prange(x.shape[0]):
+        b = np.int64(i)  # the prange index is unsigned; `b if ... else 0` would become a float
+        _cloth(x, ref, alive, b, springs, rest, handle_springs, centers, reach, dirs, cos_cell,
+               scratch[b], stack[b], covered[b], distance, coverage, strain, detached,
+               ambiguous)

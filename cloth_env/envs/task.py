@@ -39,6 +39,7 @@ from . import _task_kernels as _kernels
 SETTLE_STEPS = 20  # control steps from the flat rest shape to the sagged start shape (1 s)
 OFFSET_STEPS = 5  # control steps that move the handle to its randomised start offset
 CAP_DIRECTIONS = 64  # sample directions on the sphere's upper cap for coverage
+PARALLEL_METRICS = 8  # cloths from which the task metrics run on all threads
 OBS_MARGIN = 1.0  # m beyond the workspace in the observation bounds (> cloth diagonal)
 MAX_OBS_SPEED = 50.0  # m/s, bound (and clip) of the optional velocity observation
 REWARD_MODES = ("score", "log", "progress", "log_progress")
@@ -645,19 +646,34 @@ def evaluate(x: np.ndarray, alive: np.ndarray, torn_step: np.ndarray, torn_total
         xs = np.ascontiguousarray(np.broadcast_to(xs, (math.prod(lead), *x.shape[-2:])))
     margin = 0.75 * cfg.size / (cfg.cols - 1)
     centers, radii = _per_cloth("sphere_center", center, lead, (3,)), _per_cloth("sphere_radius", radius, lead, ())
+    return _metrics(xs, _per_cloth("reference", reference, lead, x.shape[-2:]),
+                    _per_cloth("alive", alive, lead, rest.shape), springs, rest, np.flatnonzero(handle_mask),
+                    centers, radii, margin, directions, torn_step, torn_total, cfg, prev_distance, lead)
+
+
+def _metrics(xs, refs, alive, springs, rest, handle_springs, centers, radii, margin, directions,
+             torn_step, torn_total, cfg: TaskConfig, prev_distance, lead) -> dict[str, np.ndarray]:
+    """:func:`evaluate` on checked, per-cloth arrays (``xs`` (L, N, 3), ``refs``/``alive``/
+    ``centers``/``radii`` with 1 or L rows); :class:`BatchMetrics` calls it directly."""
     k = xs.shape[0]
     dist, coverage, strain = np.empty(k), np.empty(k), np.empty(k)
     detached, ambiguous = np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.bool_)
-    # One compiled pass over every cloth (the NumPy formulas, bit for bit; see _task_kernels).
-    _kernels.evaluate(xs, _per_cloth("reference", reference, lead, x.shape[-2:]),
-                      _per_cloth("alive", alive, lead, rest.shape), springs, rest,
-                      np.flatnonzero(handle_mask), centers, radii + margin, directions,
-                      math.cos(math.radians(12.0)), dist, coverage, strain, detached, ambiguous)
-    _fix_ambiguous(coverage, ambiguous, xs, centers, radii, margin, directions, 12.0)
+    # One compiled pass over every cloth (the NumPy formulas, bit for bit; see _task_kernels);
+    # a large batch spreads its cloths over the threads.
+    args = (xs, refs, alive, springs, rest, handle_springs, centers, radii + margin, directions,
+            math.cos(math.radians(12.0)))
+    if k >= PARALLEL_METRICS:
+        _kernels.evaluate_parallel(*args, np.empty((k, xs.shape[1])), np.empty((k, 64, 3), dtype=np.int64),
+                                   np.empty((k, directions.shape[0]), dtype=np.bool_), dist, coverage,
+                                   strain, detached, ambiguous)
+    else:
+        _kernels.evaluate(*args, dist, coverage, strain, detached, ambiguous)
+    if ambiguous.any():
+        _fix_ambiguous(coverage, ambiguous, xs, centers, radii, margin, directions, 12.0)
     dist, coverage, strain, detached = (a.reshape(lead) for a in (dist, coverage, strain, detached))
     score = drape_score(dist, cfg)
     terms = reward_terms(dist, torn_step, cfg, prev_distance)
-    destroyed = (np.asarray(torn_total) > cfg.destroy_fraction * handle_mask.size) | detached
+    destroyed = (np.asarray(torn_total) > cfg.destroy_fraction * rest.shape[0]) | detached
     out = {
         "drape_distance": dist,
         "drape_score": score,
@@ -669,3 +685,24 @@ def evaluate(x: np.ndarray, alive: np.ndarray, torn_step: np.ndarray, torn_total
     }
     out["reward"] = terms["reward_drape"] + terms["reward_tear"]
     return out
+
+
+class BatchMetrics:
+    """:func:`evaluate` for a batch of cloths of one model, with the model's arrays checked once
+    (the native vector env calls it every step). ``x``, ``alive``, ``reference``, ``centers``,
+    ``radii`` must be C-contiguous float64 of shapes (B, N, 3), (B, S), (B, N, 3), (B, 3), (B,)."""
+
+    def __init__(self, cfg: TaskConfig, springs, rest, handle_mask, directions) -> None:
+        self.cfg = cfg
+        self._springs, self._rest = _springs(springs, rest, cfg.n_particles)
+        mask = np.asarray(handle_mask, dtype=bool)
+        if mask.shape != self._rest.shape:
+            raise ValueError(f"handle_mask must have shape {self._rest.shape}, got {mask.shape}")
+        self._handle = np.flatnonzero(mask)
+        self._directions = np.ascontiguousarray(_float_array("directions", directions, (None, 3)))
+        self._margin = 0.75 * cfg.size / (cfg.cols - 1)
+
+    def __call__(self, x, alive, torn_step, torn_total, reference, prev_distance, centers, radii):
+        return _metrics(x, reference, alive, self._springs, self._rest, self._handle, centers, radii,
+                        self._margin, self._directions, torn_step, torn_total, self.cfg, prev_distance,
+                        x.shape[:1])

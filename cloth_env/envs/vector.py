@@ -106,9 +106,14 @@ class ClothDragVectorEnv(VectorEnv):
         self._variation = np.zeros(b, dtype=np.int64)
         self._targets = np.repeat(np.asarray(twin.target)[None], b, 0)
         self._spheres = np.repeat(twin._sphere[None], b, 0)
+        self._centers, self._radii = np.zeros((b, 3)), np.zeros(b)  # contiguous copies of _spheres
+        self._metric_fn = task.BatchMetrics(self.cfg, self.model.springs, self.model.rest_length,
+                                            twin._handle_mask, twin._directions)
         self._winds = None if twin._wind is None else np.repeat(twin._wind[None], b, 0)
         self._material = twin.observe_material
-        self._reset_solvers: dict[int, Any] = {}  # batch size → solver of the reset motion
+        # batch size → solver of the reset motion (only without per-cloth steps: non-grid paths)
+        self._reset_solvers: dict[int, Any] = {}
+        self._ones = np.ones(b, dtype=np.int64)
         self._obs_low, self._obs_high = twin._obs_low, twin._obs_high
         self._handle_mask, self._directions = twin._handle_mask, twin._directions
         self._observe_sphere = twin.observe_sphere
@@ -155,7 +160,8 @@ class ClothDragVectorEnv(VectorEnv):
         for i in rows:
             if seeds[i] is not None:
                 self._rngs[i], self._rng_seeds[i] = seeding.np_random(seeds[i])
-        self._restart(rows, *self._start(rows, options))
+        start, idx = self._start(rows, options)
+        self._restart(rows, start, idx, params=start is not None)
         metrics, obs = self._evaluate(np.zeros(b, dtype=np.int64)), self._observe()
         for k, v in metrics.items():
             self._metrics[k][rows] = v[rows]
@@ -179,13 +185,17 @@ class ClothDragVectorEnv(VectorEnv):
         resetting = self._autoreset.copy()
         stepping = ~resetting
         rows = np.flatnonzero(resetting)
-        idx = offset = None
-        if rows.size:  # autoreset: the start motion's first step runs in this batch step
+        idx = offset = steps = None
+        in_batch = self.solver.per_cloth_steps
+        if rows.size:  # autoreset: the start motion runs in this batch step (all of it if it can)
             idx, offset, noise = self._draws(rows, {})
             if idx is not None:  # the new scenes' material before the batch step
                 self._variation[rows] = idx
                 self.solver.set_params(rows, self.variations.cloth_params(idx))
             self._write(rows, task.start_noisy(cfg, self.model, noise, self._settled(idx), rows.size))
+            if in_batch:
+                steps = self._ones.copy()
+                steps[rows] = task.OFFSET_STEPS
 
         x = self.state.x
         velocity = task.action_to_velocity(a, x[:, self.model.handle], cfg)
@@ -198,15 +208,19 @@ class ClothDragVectorEnv(VectorEnv):
                     self._gust[i] = task.gust_step(self._gust[i], self._rngs[i].standard_normal(3), cfg)
             wind = self._winds + self._gust
             wind[rows] = self.scene.wind.force_density  # the start motion's wind: the scene's mean
-        info = self.solver.step(self.state, control=Control(handle_velocity=velocity, wind=wind))
+        info = self.solver.step(self.state, control=Control(handle_velocity=velocity, wind=wind),
+                                steps=steps)
         finite = info.finite | resetting
         torn = np.where(stepping & finite, info.torn, 0)
         self._steps[stepping] += 1
         self._torn_total += torn
-        if rows.size:  # the rest of the start motion, then the new episodes begin
-            mid = ClothState(x=self.state.x[rows], v=self.state.v[rows], alive=self.state.alive[rows],
-                             t=np.zeros(rows.size))
-            self._restart(rows, self._motion(idx, mid, offset, task.OFFSET_STEPS - 1), idx, params=False)
+        if rows.size:  # (the rest of the start motion, without per-cloth steps), then the new episodes
+            start = None
+            if not in_batch:
+                mid = ClothState(x=self.state.x[rows], v=self.state.v[rows], alive=self.state.alive[rows],
+                                 t=np.zeros(rows.size))
+                start = self._motion(idx, mid, offset, task.OFFSET_STEPS - 1)
+            self._restart(rows, start, idx, params=False)
 
         unstable = ~finite
         live = stepping & finite
@@ -333,12 +347,26 @@ class ClothDragVectorEnv(VectorEnv):
             solver.step(st, control=Control(handle_velocity=vel))
         return ClothState(x=st.x[:k], v=st.v[:k], alive=st.alive[:k], t=np.zeros(k))
 
-    def _start(self, rows: np.ndarray, options: dict) -> tuple[ClothState, np.ndarray | None]:
-        """Start states of sub-envs ``rows`` and their scene variations (None without), the
-        whole start motion on a batch solver (:meth:`_motion`)."""
+    def _start(self, rows: np.ndarray, options: dict) -> tuple[ClothState | None, np.ndarray | None]:
+        """Start states of sub-envs ``rows`` and their scene variations (None without). The whole
+        start motion runs on the main solver, the other sub-envs standing still (per-cloth steps;
+        then the start state is already in place: None), else on a batch solver (:meth:`_motion`)."""
         idx, offset, noise = self._draws(rows, options)
         noisy = task.start_noisy(self.cfg, self.model, noise, self._settled(idx), rows.size)
-        return self._motion(idx, noisy, offset, task.OFFSET_STEPS), idx
+        if not self.solver.per_cloth_steps:
+            return self._motion(idx, noisy, offset, task.OFFSET_STEPS), idx
+        if idx is not None:
+            self.solver.set_params(rows, self.variations.cloth_params(idx))
+        self._write(rows, noisy)
+        steps = np.zeros(self.num_envs, dtype=np.int64)
+        steps[rows] = task.OFFSET_STEPS
+        velocity = np.zeros((self.num_envs, 3))
+        velocity[rows] = task.offset_velocity(offset, self.cfg)
+        wind = None
+        if self._winds is not None:  # the start motion's wind: the scene's mean
+            wind = np.repeat(np.asarray(self.scene.wind.force_density, dtype=np.float64)[None], self.num_envs, 0)
+        self.solver.step(self.state, control=Control(handle_velocity=velocity, wind=wind), steps=steps)
+        return None, idx
 
     def _write(self, rows: np.ndarray, start: ClothState) -> None:
         for name in ("x", "v", "alive", "t"):
@@ -346,8 +374,8 @@ class ClothDragVectorEnv(VectorEnv):
 
     def _restart(self, rows: np.ndarray, start: ClothState, idx: np.ndarray | None = None,
                  params: bool = True) -> None:
-        """Sub-envs ``rows`` begin a new episode from ``start`` (in scene variations ``idx``;
-        ``params=False``: the solver already has their material)."""
+        """Sub-envs ``rows`` begin a new episode from ``start`` (None: from their current state),
+        in scene variations ``idx`` (``params=False``: the solver already has their material)."""
         if idx is not None:
             var = self.variations
             self._variation[rows] = idx
@@ -358,7 +386,10 @@ class ClothDragVectorEnv(VectorEnv):
             self._spheres[rows, 3] = var.sphere_radius[idx]
             if var.space.wind is not None:
                 self._winds[rows] = var.wind[idx]
-        self._write(rows, start)
+        if start is None:
+            self.state.t[rows] = 0.0
+        else:
+            self._write(rows, start)
         self._steps[rows] = 0
         self._torn_total[rows] = 0
         self._gust[rows] = 0.0
@@ -380,10 +411,10 @@ class ClothDragVectorEnv(VectorEnv):
                                 self.variations.material(self._variation) if self._material else None)
 
     def _evaluate(self, torn: np.ndarray, prev_distance: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        m = self.model
-        out = task.evaluate(self.state.x, self.state.alive, torn, self._torn_total, self.cfg, self._targets,
-                            m.springs, m.rest_length, self._handle_mask, self._directions, prev_distance,
-                            self._spheres[:, :3], self._spheres[:, 3])
+        self._centers[...] = self._spheres[:, :3]
+        self._radii[...] = self._spheres[:, 3]
+        out = self._metric_fn(self.state.x, self.state.alive, torn, self._torn_total, self._targets,
+                              prev_distance, self._centers, self._radii)
         return {k: np.array(v) for k, v in out.items()}
 
     def _info(self, metrics: dict, torn: np.ndarray, instability: np.ndarray, rows: np.ndarray) -> dict:

@@ -440,9 +440,19 @@ class Solver:
     def make_state(self) -> ClothState:
         return ClothState.from_model(self.model, self.batch)
 
+    @property
+    def per_cloth_steps(self) -> bool:
+        """Whether :meth:`step` takes per-cloth ``steps`` (batched, on the grid semi-implicit path)."""
+        return self._grid is not None and self.batch is not None
+
     def step(self, state_in: ClothState, state_out: ClothState | None = None,
-             control: Control | None = None) -> StepInfo:
-        """Advance ``state_in`` by ``dt`` into ``state_out`` (default: in place)."""
+             control: Control | None = None, *, steps=None) -> StepInfo:
+        """Advance ``state_in`` by ``dt`` into ``state_out`` (default: in place).
+
+        ``steps`` (batched grid solvers, see :attr:`per_cloth_steps`): ints (batch,) >= 0; cloth
+        ``b`` advances ``steps[b]`` control steps under the same control in this one call (0: not
+        touched), bit for bit as many calls would. A vector env runs a resetting sub-env's whole
+        start motion this way, next to the others' single step."""
         check.instance("state_in", state_in, ClothState, "a ClothState")
         check.instance("state_out", state_out, ClothState, "a ClothState", none=True)
         check.instance("control", control, Control, "a Control", none=True)
@@ -477,32 +487,59 @@ class Solver:
                 raise ValueError(f"control.wind must have shape (3,) or ({b}, 3) (N/m²), got {w.shape}")
             wind = np.ascontiguousarray(np.broadcast_to(w.reshape(-1, 3), (b, 3))) / self._density
 
-        v[self._pinned] = 0.0
-        if self._handle is not None:
-            v[self._handle] = hv
-        torn_before = st.alive.reshape(b, -1).sum(axis=1) if self._tears else None
-        if self._grid is not None:
+        moving = None
+        if steps is not None:
+            steps = self._step_counts(steps)
+            if not steps.all():
+                moving = np.repeat(steps > 0, self.model.n_particles)  # rows of x, v that step
+        if moving is None:
+            v[self._pinned] = 0.0
+            if self._handle is not None:
+                v[self._handle] = hv
+        else:  # a cloth that does not step keeps its state, velocities included
+            b_idx = np.flatnonzero(steps > 0)
+            v[self._pinned[moving[self._pinned]]] = 0.0
+            if self._handle is not None:
+                v[self._handle[b_idx]] = hv if hv.ndim == 1 else hv[b_idx]
+        if self._grid is not None:  # its kernel counts the tears and checks finiteness itself
             if wind is not None and self._ftype is not np.float64:
                 wind = wind.astype(self._ftype)
-            self._grid.run(self.substeps, self._k_h, x, v, alive, self._k_gravity, self._k_drag, wind,
-                           *self._k_colliders, self._k_max_force, self._k_max_strain)
+            torn, finite = self._grid.run(self.substeps, self._k_h, x, v, alive, self._k_gravity,
+                                          self._k_drag, wind, *self._k_colliders, self._k_max_force,
+                                          self._k_max_strain, steps)
         else:
+            torn_before = st.alive.reshape(b, -1).sum(axis=1) if self._tears else None
             planes, spheres, capsules, boxes = self._colliders
             self._driver(self.substeps, self.h, x, v, alive, self._si, self._sj, self._rest, self._k,
                              self._nu, self._fs, self._inc, self._inc_sign, self._mass, self._inv_mass,
                              self._gravity, self._drag, wind, self.model.n_particles, planes, spheres,
                              capsules, boxes, self._max_force, self._max_strain)
-        st.t += self.dt
-        if self._tears:
-            torn = np.rint(torn_before - st.alive.reshape(b, -1).sum(axis=1)).astype(np.int64)
-        else:
-            torn = np.zeros(b, dtype=np.int64)
-        finite = np.isfinite(st.x.reshape(b, -1)).all(axis=1) & np.isfinite(st.v.reshape(b, -1)).all(axis=1)
+            if self._tears:
+                torn = np.rint(torn_before - st.alive.reshape(b, -1).sum(axis=1)).astype(np.int64)
+            else:
+                torn = np.zeros(b, dtype=np.int64)
+            finite = (np.isfinite(st.x.reshape(b, -1)).all(axis=1)
+                      & np.isfinite(st.v.reshape(b, -1)).all(axis=1))
+        st.t += self.dt if steps is None else steps * self.dt
         if self.on_nonfinite == "raise" and not finite.all():
             raise SimulationDiverged(
                 f"state became non-finite during a {self.integrator} step (h={self.h:.3g} s); "
                 "reduce dt, raise substeps or use a stiffer-stable integrator")
         return StepInfo(torn=torn, finite=finite, substeps=self.substeps)
+
+    def _step_counts(self, steps) -> np.ndarray:
+        b = self.batch
+        expect = f"None or an int array of shape ({b},) with values in [0, 1000000]"
+        a = check._numeric("steps", steps, expect)
+        if a.dtype.kind not in "iu":
+            raise check.ArgumentTypeError(f"steps must be {expect}, got {check.describe(steps)}")
+        if not self.per_cloth_steps:
+            raise ValueError(f"steps must be None for this solver: per-cloth step counts need a batched "
+                             f"grid cloth on the semi-implicit path (integrator={self.integrator!r}, "
+                             f"batch={b}); see Solver.per_cloth_steps")
+        if a.shape != (b,) or np.any(a < 0) or np.any(a > 1_000_000):
+            raise ValueError(f"steps must be {expect}, got {check.describe(steps)}")
+        return a.astype(np.int64)
 
     @property
     def _tears(self) -> bool:

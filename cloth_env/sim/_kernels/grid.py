@@ -13,7 +13,9 @@ so neighbours never see a half-updated state, and no kernel picks its buffer wit
 
 The passes are serial ``njit_noalias`` functions (vectorised without a ``prange`` region per
 substep). All substeps of a control step run in one compiled call; a batch of cloths is split
-into groups (one per thread), each group runs all its substeps without synchronisation.
+into groups (one per thread), each group runs all its substeps without synchronisation. Cloths
+may run different numbers of substeps in one call (a resetting sub-env's whole start motion
+next to the others' one step); :func:`balance` then deals them to the threads by work.
 """
 
 from __future__ import annotations
@@ -146,9 +148,12 @@ def _update(lo, hi, cols, x, y, z, vx, vy, vz, g, mass, inv_mass, gravity, h, dr
 
 
 @njit
-def _copy_in(b0, b1, block, first, n_real, n_springs, x, v, alive, xs, vs, alive_slots, slot_dir,
-             slot_idx):
-    for b in range(b0, b1):
+def _copy_in(order, g0, g1, counts, block, first, n_real, n_springs, x, v, alive, xs, vs, alive_slots,
+             slot_dir, slot_idx):
+    for j in range(g0, g1):
+        b = order[j]
+        if counts[b] == 0:  # a cloth that does not step is not touched
+            continue
         for p in range(n_real):
             i = b * block + first + p
             q = b * n_real + p
@@ -160,63 +165,121 @@ def _copy_in(b0, b1, block, first, n_real, n_springs, x, v, alive, xs, vs, alive
 
 
 @njit
-def _copy_out(b0, b1, block, first, n_real, n_springs, x, v, alive, xs, vs, alive_slots, slot_dir,
-              slot_idx):
-    for b in range(b0, b1):
+def _copy_out(order, g0, g1, counts, block, first, n_real, n_springs, x, v, alive, xa, va, xb, vb,
+              alive_slots, slot_dir, slot_idx, torn, finite):
+    """Back to the AoS state, counting each cloth's torn springs (``torn[b]``) and whether its
+    state is finite (``finite[b]``) on the way. After ``counts[b]`` substeps cloth ``b``'s state
+    is in buffer a if the count is even, else in b (each substep writes the other buffer)."""
+    for j in range(g0, g1):
+        b = order[j]
+        ok = True
+        if counts[b] == 0:  # untouched; its finiteness is still reported
+            for q in range(b * n_real, (b + 1) * n_real):
+                for c in range(3):
+                    ok &= math.isfinite(x[q, c]) & math.isfinite(v[q, c])
+            torn[b] = 0
+            finite[b] = ok
+            continue
+        xs = xb if counts[b] % 2 else xa
+        vs = vb if counts[b] % 2 else va
         for p in range(n_real):
             i = b * block + first + p
             q = b * n_real + p
             for c in range(3):
                 x[q, c] = xs[c][i]
                 v[q, c] = vs[c][i]
+                ok &= math.isfinite(x[q, c]) & math.isfinite(v[q, c])
+        lost = 0
         for s in range(n_springs):
-            alive[b * n_springs + s] = alive_slots[slot_dir[s]][b * block + slot_idx[s]]
+            new = alive_slots[slot_dir[s]][b * block + slot_idx[s]]
+            lost += alive[b * n_springs + s] != new
+            alive[b * n_springs + s] = new
+        torn[b] = lost
+        finite[b] = ok
 
 
 @njit
-def run_semi_implicit_grid(b0, b1, n_sub, h, x, v, alive, block, first, cols, slot_dir, slot_idx,
-                           xa, va, xb, vb, rest, k, nu, alive_slots, g, mass, inv_mass, gravity,
-                           drag, wind, planes, spheres, capsules, boxes, max_force, max_strain):
-    """All substeps of one control step for cloths ``b0..b1`` of a batch of grid cloths.
+def run_semi_implicit_grid(order, g0, g1, counts, h, x, v, alive, block, first, cols, slot_dir,
+                           slot_idx, xa, va, xb, vb, rest, k, nu, alive_slots, g, mass, inv_mass, gravity,
+                           drag, wind, planes, spheres, capsules, boxes, max_force, max_strain, torn,
+                           finite):
+    """Substeps of cloths ``order[g0:g1]`` of a batch of grid cloths: cloth ``b`` runs
+    ``counts[b]`` substeps (e.g. several control steps of a reset's start motion, or 0: untouched).
 
     ``x, v`` (AoS, all cloths) and ``alive`` (model spring order) are copied into the stencil
     layout and back; only these cloths' parts of the arrays and buffers are touched, so groups of
-    cloths can run concurrently.
+    cloths can run concurrently. ``torn[b]``, ``finite[b]``: springs torn in this call, and
+    whether the state stayed finite. Cloths are independent, so a cloth's result does not depend on
+    which others share its group or call.
     """
     n_springs = slot_idx.shape[0]
     n_real = x.shape[0] // (alive.shape[0] // n_springs)  # particles per cloth
-    _copy_in(b0, b1, block, first, n_real, n_springs, x, v, alive, xa, va, alive_slots, slot_dir,
-             slot_idx)
+    _copy_in(order, g0, g1, counts, block, first, n_real, n_springs, x, v, alive, xa, va, alive_slots,
+             slot_dir, slot_idx)
+    longest = 0
+    for j in range(g0, g1):
+        longest = max(longest, counts[order[j]])
     # Swapping the buffers here (not choosing them inside the passes) keeps the passes vectorised.
     xs, vs, xn, vn = xa, va, xb, vb
-    for _ in range(n_sub):
-        for b in range(b0, b1):
-            lo = b * block + first
-            _springs(lo, lo + n_real, cols, xs[0], xs[1], xs[2], vs[0], vs[1], vs[2], rest, k, nu,
-                     alive_slots, g, max_force, max_strain)
-        for b in range(b0, b1):
-            lo = b * block + first
-            _update(lo, lo + n_real, cols, xs[0], xs[1], xs[2], vs[0], vs[1], vs[2], g, mass, inv_mass,
-                    gravity, h, drag, wind, b, planes, spheres, capsules, boxes, xn[0], xn[1], xn[2],
-                    vn[0], vn[1], vn[2])
+    for s in range(longest):
+        for j in range(g0, g1):
+            b = order[j]
+            if s < counts[b]:
+                lo = b * block + first
+                _springs(lo, lo + n_real, cols, xs[0], xs[1], xs[2], vs[0], vs[1], vs[2], rest, k, nu,
+                         alive_slots, g, max_force, max_strain)
+        for j in range(g0, g1):
+            b = order[j]
+            if s < counts[b]:
+                lo = b * block + first
+                _update(lo, lo + n_real, cols, xs[0], xs[1], xs[2], vs[0], vs[1], vs[2], g, mass,
+                        inv_mass, gravity, h, drag, wind, b, planes, spheres, capsules, boxes, xn[0],
+                        xn[1], xn[2], vn[0], vn[1], vn[2])
         xs, xn = xn, xs
         vs, vn = vn, vs
-    _copy_out(b0, b1, block, first, n_real, n_springs, x, v, alive, xs, vs, alive_slots, slot_dir,
-              slot_idx)
+    _copy_out(order, g0, g1, counts, block, first, n_real, n_springs, x, v, alive, xa, va, xb, vb,
+              alive_slots, slot_dir, slot_idx, torn, finite)
 
 
 @njit_parallel
-def run_semi_implicit_grid_batch(groups, n_sub, h, x, v, alive, block, first, cols, slot_dir,
+def run_semi_implicit_grid_batch(order, groups, counts, h, x, v, alive, block, first, cols, slot_dir,
                                  slot_idx, xa, va, xb, vb, rest, k, nu, alive_slots, g, mass, inv_mass,
                                  gravity, drag, wind, planes, spheres, capsules, boxes, max_force,
-                                 max_strain):
-    """One thread per group of cloths (``groups``: first cloth of each group, then the batch
-    size); cloths are independent, so the groups never synchronise within a control step."""
+                                 max_strain, torn, finite):
+    """One thread per group of cloths (group ``i``: ``order[groups[i]:groups[i + 1]]``); cloths
+    are independent, so the groups never synchronise within a call."""
     for gi in prange(groups.shape[0] - 1):
-        run_semi_implicit_grid(groups[gi], groups[gi + 1], n_sub, h, x, v, alive, block, first, cols,
-                               slot_dir, slot_idx, xa, va, xb, vb, rest, k, nu, alive_slots, g, mass,
-                               inv_mass, gravity, drag, wind, planes, spheres, capsules, boxes,
-                               max_force, max_strain)
+        run_semi_implicit_grid(order, groups[gi], groups[gi + 1], counts, h, x, v, alive, block, first,
+                               cols, slot_dir, slot_idx, xa, va, xb, vb, rest, k, nu, alive_slots, g,
+                               mass, inv_mass, gravity, drag, wind, planes, spheres, capsules, boxes,
+                               max_force, max_strain, torn, finite)
+
+
+@njit
+def balance(counts, n_groups, order, groups):
+    """Deal cloths to ``n_groups`` groups of near-equal work (``counts``: substeps per cloth),
+    longest first to the least-loaded group (LPT); writes ``order`` (cloths, group by group)
+    and ``groups`` (each group's start in ``order``, then the batch size)."""
+    n = counts.shape[0]
+    by_length = np.argsort(-counts, kind="mergesort")
+    load = np.zeros(n_groups, dtype=np.int64)
+    member = np.empty(n, dtype=np.int64)
+    size = np.zeros(n_groups, dtype=np.int64)
+    for j in range(n):
+        best = 0
+        for q in range(1, n_groups):
+            if load[q] < load[best]:
+                best = q
+        member[by_length[j]] = best
+        load[best] += counts[by_length[j]]
+        size[best] += 1
+    groups[0] = 0
+    for q in range(n_groups):
+        groups[q + 1] = groups[q] + size[q]
+    fill = groups[:n_groups].copy()
+    for b in range(n):  # ascending cloth index within a group
+        order[fill[member[b]]] = b
+        fill[member[b]] += 1
 
 
 class GridLayout:
@@ -261,6 +324,8 @@ class GridLayout:
         self.rest, self.k, self.nu = tuple(rest), tuple(k), tuple(nu)
         self.alive, self.g = tuple(self._alive), tuple(self._g)
         self._groups: dict[int, np.ndarray] = {}
+        self._uniform: dict[int, np.ndarray] = {}
+        self._order = np.arange(batch, dtype=np.int64)
 
     @classmethod
     def build(cls, model, batch: int | None, dtype=np.float64) -> GridLayout | None:
@@ -295,23 +360,39 @@ class GridLayout:
         self.inv_mass[particles] = np.asarray(inv_mass).ravel()
 
     def groups(self, n_threads: int) -> np.ndarray:
-        """First cloth of each thread's group, then the batch size."""
+        """First cloth of each thread's group, then the batch size (contiguous, equal groups)."""
         n = max(1, min(self.batch, n_threads))
         if n not in self._groups:
             self._groups[n] = (np.arange(n + 1, dtype=np.int64) * self.batch) // n
         return self._groups[n]
 
     def run(self, n_sub, h, x, v, alive, gravity, drag, wind, planes, spheres, capsules, boxes,
-            max_force, max_strain) -> None:
-        """Advance ``x, v`` (``(batch·n, 3)``) and ``alive`` (``(batch·n_springs,)``) in place."""
+            max_force, max_strain, steps=None) -> tuple[np.ndarray, np.ndarray]:
+        """Advance ``x, v`` (``(batch·n, 3)``) and ``alive`` (``(batch·n_springs,)``) in place by
+        ``n_sub`` substeps, or by ``steps[b] * n_sub`` for cloth ``b`` (``steps``: int64 (batch,),
+        e.g. 0 for cloths that must not move); uneven work is dealt to the threads by
+        :func:`balance`. Returns (springs torn per cloth, whether each cloth stayed finite)."""
         planes, spheres, capsules, boxes = (None if c is None else tuple(c)
                                             for c in (planes, spheres, capsules, boxes))
-        args = (n_sub, h, x, v, alive, self.block, self.first, self.cols, self.slot_dir, self.slot_idx,
+        n_threads = max(1, min(self.batch, numba.get_num_threads()))
+        if steps is None:
+            counts = self._uniform.get(n_sub)
+            if counts is None:
+                counts = self._uniform[n_sub] = np.full(self.batch, n_sub, dtype=np.int64)
+            order, groups = self._order, self.groups(n_threads)
+        else:
+            counts = steps * n_sub
+            order = np.empty(self.batch, dtype=np.int64)
+            groups = np.empty(n_threads + 1, dtype=np.int64)
+            balance(counts, n_threads, order, groups)
+        torn = np.empty(self.batch, dtype=np.int64)
+        finite = np.empty(self.batch, dtype=np.bool_)
+        args = (counts, h, x, v, alive, self.block, self.first, self.cols, self.slot_dir, self.slot_idx,
                 self.xa, self.va, self.xb, self.vb, self.rest, self.k, self.nu, self.alive, self.g,
                 self.mass, self.inv_mass, gravity, drag, wind, planes, spheres, capsules, boxes,
-                max_force, max_strain)
-        groups = self.groups(numba.get_num_threads())
-        if groups.shape[0] == 2:  # one group: no parallel region (and no parallel compile)
-            run_semi_implicit_grid(0, self.batch, *args)
+                max_force, max_strain, torn, finite)
+        if n_threads == 1:  # one group: no parallel region (and no parallel compile)
+            run_semi_implicit_grid(order, 0, self.batch, *args)
         else:
-            run_semi_implicit_grid_batch(groups, *args)
+            run_semi_implicit_grid_batch(order, groups, *args)
+        return torn, finite
