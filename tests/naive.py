@@ -223,3 +223,19 @@ def task_evaluate(x, alive, torn_step, torn_total, cfg, reference, springs, rest
     }
     out["reward"] = terms["reward_drape"] + terms["reward_tear"]
     return out
+
+
+def task_observation(x, v, sphere, low, high, time=None, material=None):
+    """The observation as NumPy concatenates and clips it (task.observation is one compiled pass)."""
+    lead = x.shape[:-2]
+    parts = [x.reshape(*lead, -1)]
+    if v is not None:
+        parts.append(v.reshape(*lead, -1))
+    if sphere is not None:
+        parts.append(np.broadcast_to(sphere, (*lead, 4)))
+    if material is not None:
+        parts.append(np.broadcast_to(material, (*lead, material.shape[-1])))
+    if time is not None:
+        parts.append(np.asarray(time, dtype=np.float64).reshape(*lead, 1))
+    o = np.concatenate(parts, axis=-1) if len(parts) > 1 else parts[0]
+    return np.clip(o, low, high).astype(np.float32)

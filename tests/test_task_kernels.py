@@ -179,3 +179,37 @@ def test_bad_shapes_raise_instead_of_reading_out_of_bounds():
     with pytest.raises(ValueError, match="handle_mask"):
         task.evaluate(x, np.ones((2, m.n_springs)), 0, 0, cfg, x[0], m.springs, m.rest_length,
                       np.ones(3, bool), task.cap_directions())
+
+
+@pytest.mark.parametrize("lead", [(), (5,)], ids=["single", "batch"])
+def test_observation_equals_numpy_concatenate_and_clip(lead):
+    rng = np.random.default_rng(1)
+    x = rng.normal(0, 2, (*lead, 9, 3))
+    v = rng.normal(0, 80, (*lead, 9, 3))
+    x.flat[3] = np.nan  # NaN stays NaN, as np.clip
+    for parts in range(32):  # every combination of the optional parts, shared or per-cloth rows
+        vel = v if parts & 1 else None
+        sphere = (rng.normal(0, 1, (*lead, 4)) if parts & 8 else rng.normal(0, 1, 4)) if parts & 2 else None
+        material = rng.normal(0, 1, 10) if parts & 4 else None
+        time = rng.uniform(-0.5, 1.5, lead) if parts & 16 else None
+        width = 27 * (1 if vel is None else 2) + 4 * (sphere is not None) + 10 * (material is not None) \
+            + (time is not None)
+        low = rng.uniform(-2, -0.5, width).astype(np.float32)
+        high = rng.uniform(0.5, 2, width).astype(np.float32)
+        _exact(task.observation(x, vel, sphere, low, high, time, material),
+               naive.task_observation(x, vel, sphere, low, high, time, material), f"parts {parts}")
+    with pytest.raises(ValueError, match="low and high"):
+        task.observation(x, None, None, low[:3], high[:3])
+
+
+def test_action_to_velocity_equals_the_numpy_formula():
+    cfg = task.TaskConfig()
+    rng = np.random.default_rng(2)
+    lo, hi = np.asarray(cfg.workspace_low), np.asarray(cfg.workspace_high)
+    handle = rng.uniform(lo - 0.05, hi + 0.05, (400, 3))  # near and beyond every wall
+    handle[:50] = rng.uniform(lo, lo + 0.02, (50, 3))
+    action = rng.uniform(-1.6, 1.6, (400, 3))
+    ref = task.clip_handle_velocity(handle, np.clip(action, -1.0, 1.0) * cfg.max_handle_speed, cfg)
+    _exact(task.action_to_velocity(action, handle, cfg), ref)
+    _exact(task.action_to_velocity(action[0], handle[0], cfg), ref[0])  # one env: (3,)
+    assert (ref != np.clip(action, -1, 1) * cfg.max_handle_speed).any()  # walls were hit

@@ -338,6 +338,9 @@ def host_share(n, steps=10, kwargs=None):
     return out
 
 
+HOST_REPEATS = 5  # runs of the step split (the machine is shared: medians)
+
+
 # -- main -------------------------------------------------------------------------------------------
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -400,11 +403,12 @@ def main(argv=None) -> None:
     n_host = 16 if 16 in nums else max(nums)
     host_steps = 300  # long enough to include autoresets (random actions tear within ~20 steps)
     host_share(n_host, steps=20, kwargs=kwargs)  # warm-up: reset solvers of every batch size
-    hs = host_share(n_host, steps=host_steps, kwargs=kwargs)
+    samples = [host_share(n_host, steps=host_steps, kwargs=kwargs) for _ in range(HOST_REPEATS)]
+    hs = {k: float(np.median([h[k] for h in samples])) for k in samples[0]}
     rest = hs["total"] - hs["solver"] - hs["resets"]
     pct = lambda v: 100 * v / hs["total"]  # noqa: E731
-    print(f"\nWhere a native step goes at {n_host} envs (random actions, {host_steps} steps, "
-          f"{hs['reset_steps']} with an autoreset): {hs['total']:.2f} ms = batched Solver.step "
+    print(f"\nWhere a native step goes at {n_host} envs (random actions; medians of {HOST_REPEATS} runs of "
+          f"{host_steps} steps, {hs['reset_steps']:.0f} of them with an autoreset): {hs['total']:.2f} ms = batched Solver.step "
           f"{hs['solver']:.2f} ms ({pct(hs['solver']):.0f} %; of it, the start motion of autoresetting "
           f"sub-envs ≈ {hs['reset_in_batch']:.2f} ms, {pct(hs['reset_in_batch']):.0f} %: steps with an autoreset "
           f"take that much longer on average) + separate reset solvers {hs['resets']:.2f} ms "

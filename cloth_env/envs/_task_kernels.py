@@ -220,3 +220,58 @@ def evaluate_parallel(x, ref, alive, springs, rest, handle_springs, centers, rea
         _cloth(x, ref, alive, b, springs, rest, handle_springs, centers, reach, dirs, cos_cell,
                scratch[b], stack[b], covered[b], distance, coverage, strain, detached,
                ambiguous)
+
+
+@njit_inline
+def _clip_into(src, low, high, out, start):
+    """``out[start + j] = float32(clip(src[j], low[start + j], high[start + j]))``, the bounds
+    compared in float64; selects, so NaN passes through (as ``np.clip``) and the loop vectorises."""
+    for j in range(src.shape[0]):
+        v = src[j]
+        lo = np.float64(low[start + j])
+        hi = np.float64(high[start + j])
+        c = lo if v < lo else v
+        c = hi if c > hi else c
+        out[start + j] = np.float32(c)
+
+
+@njit
+def observation(x, v, sphere, material, time, low, high, out):
+    """``out[b]`` (float32) = [x[b], v[b], sphere[b], material[b], time[b]] clipped to [low,
+    high]; ``x``, ``v``: (B, 3N) rows; ``sphere``, ``material``: 1 or B rows; ``time`` (B, 1);
+    absent parts are None."""
+    for b in range(x.shape[0]):
+        k = 0
+        _clip_into(x[b], low, high, out[b], k)
+        k += x.shape[1]
+        if v is not None:
+            _clip_into(v[b], low, high, out[b], k)
+            k += v.shape[1]
+        if sphere is not None:
+            _clip_into(sphere[b if sphere.shape[0] > 1 else 0], low, high, out[b], k)
+            k += sphere.shape[1]
+        if material is not None:
+            _clip_into(material[b if material.shape[0] > 1 else 0], low, high, out[b], k)
+            k += material.shape[1]
+        if time is not None:
+            _clip_into(time[b], low, high, out[b], k)
+
+
+@njit
+def handle_velocity(action, handle, speed, dt, low, high, out):
+    """``task.action_to_velocity`` for (B, 3) actions and handle positions: the action clipped to
+    [-1, 1] times ``speed``, then per axis the part that keeps the handle inside [low, high]
+    after ``dt`` (the same float64 operations in the same order, so the same bits)."""
+    for b in range(action.shape[0]):
+        for c in range(3):
+            a = action[b, c]
+            a = -1.0 if a < -1.0 else a
+            a = 1.0 if a > 1.0 else a
+            vel = a * speed
+            target = handle[b, c] + vel * dt
+            if target >= low[c] and target <= high[c]:
+                out[b, c] = vel
+            else:
+                clipped = low[c] if target < low[c] else target
+                clipped = high[c] if clipped > high[c] else clipped
+                out[b, c] = (clipped - handle[b, c]) / dt

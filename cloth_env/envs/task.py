@@ -21,6 +21,7 @@ slow drape respects and a fast one (dynamic overshoot when the cloth lands) exce
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import asdict, dataclass, fields
@@ -204,9 +205,28 @@ def clip_handle_velocity(handle: np.ndarray, velocity: np.ndarray, cfg: TaskConf
 
 
 def action_to_velocity(action: np.ndarray, handle: np.ndarray, cfg: TaskConfig) -> np.ndarray:
-    """Action in [-1, 1]³ (clipped) → commanded handle velocity (m/s) inside the workspace."""
-    a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-    return clip_handle_velocity(handle, a * cfg.max_handle_speed, cfg)
+    """Action in [-1, 1]³ (clipped) → commanded handle velocity (m/s) inside the workspace
+    (compiled: the NumPy formula ``clip_handle_velocity(handle, clip(action, -1, 1) * speed)``)."""
+    a = np.asarray(action, dtype=np.float64)
+    h = np.asarray(handle, dtype=np.float64)
+    if a.shape != h.shape:
+        a, h = np.broadcast_arrays(a, h)
+    if a.shape[-1:] != (3,):
+        raise ValueError(f"action and handle must have trailing shape (3,), got {a.shape} and {h.shape}")
+    shape = a.shape
+    a2 = np.ascontiguousarray(a).reshape(-1, 3)
+    out = np.empty_like(a2)
+    _kernels.handle_velocity(a2, np.ascontiguousarray(h).reshape(-1, 3), float(cfg.max_handle_speed),
+                             float(cfg.dt), _bound(cfg.workspace_low), _bound(cfg.workspace_high), out)
+    return out.reshape(shape)
+
+
+@functools.lru_cache(maxsize=64)
+def _bound(corner: tuple) -> np.ndarray:
+    """A workspace corner as a float64 (3,) array (cached: read-only, shared)."""
+    a = np.asarray(corner, dtype=np.float64).reshape(3)
+    a.setflags(write=False)
+    return a
 
 
 def gust_step(gust: np.ndarray, noise: np.ndarray, cfg: TaskConfig) -> np.ndarray:
@@ -573,19 +593,32 @@ def observation(x: np.ndarray, v: np.ndarray | None, sphere: np.ndarray | None,
     """Flattened float32 observation: positions (row-major particles, xyz), then optionally
     velocities, the sphere (centre xyz, radius: (4,) or (..., 4)), the material parameters
     (a scene variation's, (..., 10)) and the elapsed fraction of the episode ``time`` (shape
-    ``x.shape[:-2]``); clipped to the space bounds."""
+    ``x.shape[:-2]``); clipped to the space bounds (one compiled pass; the same values as
+    ``np.clip`` of the concatenation in float64, cast to float32)."""
+    x = np.asarray(x, dtype=np.float64)
     lead = x.shape[:-2]
-    parts = [x.reshape(*lead, -1)]
-    if v is not None:
-        parts.append(v.reshape(*lead, -1))
-    if sphere is not None:
-        parts.append(np.broadcast_to(sphere, (*lead, 4)))
-    if material is not None:
-        parts.append(np.broadcast_to(material, (*lead, material.shape[-1])))
-    if time is not None:
-        parts.append(np.asarray(time, dtype=np.float64).reshape(*lead, 1))
-    o = np.concatenate(parts, axis=-1) if len(parts) > 1 else parts[0]
-    return np.clip(o, low, high).astype(np.float32)
+    xs = np.ascontiguousarray(x).reshape(-1, *x.shape[-2:])
+    k = xs.shape[0]
+
+    def rows(a, width):  # (1 or k, width) float64
+        a = np.asarray(a, dtype=np.float64)
+        return np.ascontiguousarray(a.reshape(-1, width) if a.size == width or a.shape[:-1] == lead
+                                    else np.broadcast_to(a, (*lead, width)).reshape(-1, width))
+
+    vs = None if v is None else np.ascontiguousarray(np.asarray(v, dtype=np.float64)).reshape(k, -1)
+    sp = None if sphere is None else rows(sphere, 4)
+    mat = None if material is None else rows(material, np.shape(material)[-1])
+    tm = None if time is None else np.ascontiguousarray(
+        np.broadcast_to(np.asarray(time, dtype=np.float64), lead)).reshape(k, 1)
+    xs = xs.reshape(k, -1)
+    width = xs.shape[1] * (1 if vs is None else 2) + (0 if sp is None else 4) \
+        + (0 if mat is None else mat.shape[1]) + (0 if tm is None else 1)
+    low, high = np.asarray(low, dtype=np.float32), np.asarray(high, dtype=np.float32)
+    if low.shape != (width,) or high.shape != (width,):
+        raise ValueError(f"low and high must have shape ({width},), got {low.shape} and {high.shape}")
+    out = np.empty((k, width), dtype=np.float32)
+    _kernels.observation(xs, vs, sp, mat, tm, low, high, out)
+    return out.reshape(*lead, width)
 
 
 def observation_bounds(cfg: TaskConfig, with_velocity: bool, with_sphere: bool, with_time: bool = False,

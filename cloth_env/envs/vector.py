@@ -425,9 +425,14 @@ class ClothDragVectorEnv(VectorEnv):
                       substeps=np.full(b, self.solver.substeps), step=self._steps)
         if self.variations is not None:
             values["variation"] = self._variation
+        info = {}
+        if rows.size == b:  # every sub-env (each step): plain copies
+            mask = np.ones(b, dtype=bool)
+            for k, v in values.items():
+                info[k], info[f"_{k}"] = np.array(v, dtype=_EXTRA_INFO.get(k, np.asarray(v).dtype)), mask.copy()
+            return info
         mask = np.zeros(b, dtype=bool)
         mask[rows] = True
-        info = {}
         for k, v in values.items():
             arr = np.zeros(b, dtype=_EXTRA_INFO.get(k, np.asarray(v).dtype))
             arr[rows] = np.asarray(v)[rows]
