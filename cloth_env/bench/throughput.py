@@ -401,7 +401,7 @@ def main(argv=None) -> None:
         print(f"| native / {other} | " + " | ".join(cells) + " |")
 
     n_host = 16 if 16 in nums else max(nums)
-    host_steps = 300  # long enough to include autoresets (random actions tear within ~20 steps)
+    host_steps = 1200  # long enough to include many autoresets (random actions tear within ~20 steps)
     host_share(n_host, steps=20, kwargs=kwargs)  # warm-up: reset solvers of every batch size
     samples = [host_share(n_host, steps=host_steps, kwargs=kwargs) for _ in range(HOST_REPEATS)]
     hs = {k: float(np.median([h[k] for h in samples])) for k in samples[0]}

@@ -227,13 +227,14 @@ class ClothDragVectorEnv(VectorEnv):
         prev = np.where(resetting, np.nan, self._metrics["drape_distance"])  # NaN: reset rows start afresh
         metrics = self._evaluate(torn, prev)
         obs = self._observe()
-        for k, v in metrics.items():  # unstable rows keep their last finite metrics and obs
-            v[unstable] = self._metrics[k][unstable]
-        metrics["reward_drape"][unstable] = 0.0
-        metrics["reward_tear"][unstable] = 0.0
-        metrics["is_success"][unstable] = False
-        metrics["reward"][unstable] = 0.0
-        assign_rows(obs, self._obs, unstable)
+        if unstable.any():  # unstable rows keep their last finite metrics and obs
+            for k, v in metrics.items():
+                v[unstable] = self._metrics[k][unstable]
+            metrics["reward_drape"][unstable] = 0.0
+            metrics["reward_tear"][unstable] = 0.0
+            metrics["is_success"][unstable] = False
+            metrics["reward"][unstable] = 0.0
+            assign_rows(obs, self._obs, unstable)
         self._metrics, self._obs = metrics, obs
 
         terminated = live & metrics["destroyed"]
