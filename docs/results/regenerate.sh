@@ -35,10 +35,11 @@ run projective env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.projective --qu
 run vs_rev     env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.vs_rev 7 --cpu --md $R/vs_rev.md
 # Issue 14: the speed levers, the fast setting's backends, float32, the stiff cloth, the margin.
 FAST='{"substep_bound": "spectral", "substep_safety": 0.9, "dtype": "float32"}'
-run levers     python -m cloth_env.bench.levers --tree "before lever 3=33c0922" --md $R/levers.md
+run levers     python -m cloth_env.bench.levers --tree "before lever 3=33c0922" --tree "first lever 3=cadf2a6" --md $R/levers.md
 run levers_v1  python -m cloth_env.bench.levers --env-id ClothDrag-v1 --md $R/levers_v1.md
+run same_bits  python docs/examples/same_bits.py --against cadf2a6 --md $R/same_bits.md
 run stiff      python -m cloth_env.bench.levers --env-id ClothDrag-v1 --repeats 5 --configs "$(cat docs/examples/stiff_configs.json)" --md $R/stiff.md
-run throughput_fast python -m cloth_env.bench.throughput --backends-only --num-envs 1 4 16 64 --repeats 5 --env-steps 3200 --env-kwargs "$FAST" --md $R/throughput_fast.md
+run throughput_fast python -m cloth_env.bench.throughput --backends-only --num-envs 1 4 16 64 --repeats 9 --env-steps 3200 --env-kwargs "$FAST" --md $R/throughput_fast.md
 run precision  python -m cloth_env.bench.precision --md $R/precision.md
 run cases_fast python -m cloth_env.bench.stability --cases-only --bound spectral --safety 0.9 --integrators semi_implicit verlet rk4 explicit_euler --out /tmp/stab --md $R/stability_cases_fast.md
 run cases_s10  python -m cloth_env.bench.stability --cases-only --bound spectral --safety 1.0 --integrators semi_implicit verlet rk4 explicit_euler --out /tmp/stab --md $R/stability_cases_s10.md
