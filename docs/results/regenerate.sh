@@ -58,6 +58,7 @@ for f in ppo_results ppo_q_results ppo_finetune_results ppo_aligned_results ppo_
 done
 run rllib_eval python -m agents.evaluate --from-json docs/rllib/eval.json --md $R/rllib_eval.md
 run soak_fast_total $W --md $R/soak_fast_totals.md -- python docs/examples/soak_totals.py docs/soak/fast_seed_0.log docs/soak/fast_seed_1000000.log
+run soak_fast32_total $W --md $R/soak_fast32_totals.md -- python docs/examples/soak_totals.py docs/soak/fast32_seed_0.log docs/soak/fast32_seed_1000000.log
 run ppo_px     python -m agents.evaluate --from-json docs/ppo_px_results.json --md $R/ppo_px_results.md
 run ppo_v1n    python -m agents.evaluate --from-json docs/ppo_v1n_results.json --md $R/ppo_v1n_results.md
 run soak_total $W --md $R/soak_totals.md -- python docs/examples/soak_totals.py docs/soak/seed_0.log docs/soak/seed_1000000.log docs/soak/seed_2000000.log
