@@ -128,11 +128,15 @@ def test_variation_env_observes_the_scene_and_resets_to_a_chosen_variation():
         gym.make("ClothDrag-v1").reset(options={"variation": 0})
 
 
-@pytest.mark.parametrize("space", [None, V.VariationSpace(wind=0.3)], ids=["default", "wind"])
-def test_native_vector_env_with_variations_equals_sync_vector_env(space):
+FAST = dict(substep_bound="spectral", substep_safety=0.9, dtype="float32")
+
+
+@pytest.mark.parametrize("space, extra", [(None, {}), (V.VariationSpace(wind=0.3), {}), (None, FAST)],
+                         ids=["default", "wind", "fast"])  # fast: the set's substeps from the spectral bound
+def test_native_vector_env_with_variations_equals_sync_vector_env(space, extra):
     n, steps = 4, 6
     kw = dict(variations="train", num_variations=N, variation_space=space, observe_material=True,
-              max_episode_steps=steps)
+              max_episode_steps=steps, **extra)
     native = gym.make_vec("ClothDrag-v1", n, vectorization_mode="vector_entry_point", **kw)
     sync = gym.make_vec("ClothDrag-v1", n, vectorization_mode="sync", **kw)
     o1, i1 = native.reset(seed=7)
@@ -151,6 +155,8 @@ def test_native_vector_env_with_variations_equals_sync_vector_env(space):
         seen |= set(r1[4]["variation"].tolist())
     assert len(seen) > 1
     assert native.unwrapped.solver.substeps == native.unwrapped.variations.substeps
+    if extra:  # fewer substeps than the Gershgorin bound's set
+        assert native.unwrapped.variations.substeps < V.set_substeps(BASE, V.VariationSpace())
     native.close()
     sync.close()
 

@@ -282,8 +282,9 @@ def simulate(base: TaskConfig, space: VariationSpace, cand: dict, substeps: int,
     model = scene.model
     proto = Variations(base, space, "candidates", {k: v for k, v in cand.items()}, substeps)
     rows = np.tile(np.arange(b), r)  # run j of candidate i is batch row j·b + i
+    # The set's substeps come from base.substep_bound, so the stability check must use it too.
     solver = Solver(scene, dt=base.dt, substeps=substeps, integrator=base.integrator, batch=b * r,
-                    params=proto.cloth_params(rows), on_nonfinite="flag")
+                    params=proto.cloth_params(rows), on_nonfinite="flag", bound=base.substep_bound)
     state = solver.make_state()
     state.x[:, :, 2] += (cand["pin_height"] - base.pin_height)[rows, None]  # pin height moves the cloth
     wind = cand["wind"][rows] if scene.wind is not None else None
