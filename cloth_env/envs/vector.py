@@ -13,6 +13,11 @@ Gymnasium semantics: next-step autoreset (``metadata["autoreset_mode"] = NEXT_ST
 ``SyncVectorEnv``), truncation at ``max_episode_steps`` (the registration's 150 by default), info
 as a dict of arrays with ``_key`` masks, ``reset(options={"reset_mask": mask})`` resets a subset,
 ``render()`` draws sub-env 0.
+
+An autoresetting sub-env runs its whole start motion (``task.OFFSET_STEPS`` control steps) inside
+the same batched call as the other sub-envs' step (``Solver.step(steps=...)``), so a reset costs
+physics but no extra call; only solvers without per-cloth steps (other integrators) fall back to
+separate reset solvers.
 """
 
 from __future__ import annotations
