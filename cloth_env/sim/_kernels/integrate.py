@@ -9,7 +9,7 @@ commanded velocity for the handle.
 from __future__ import annotations
 
 from .._jit import njit, njit_parallel, prange
-from .collide import collide_point
+from .collide import collide_particle
 from .springs import spring_forces
 
 
@@ -61,18 +61,14 @@ def semi_implicit_update(x, v, fs, inc, inc_sign, mass, inv_mass, gravity, dt, d
         vx = v[p, 0] + dt * im * fx
         vy = v[p, 1] + dt * im * fy
         vz = v[p, 2] + dt * im * fz
-        px = x[p, 0] + dt * vx
-        py = x[p, 1] + dt * vy
-        pz = x[p, 2] + dt * vz
-        if im > 0.0:
-            px, py, pz, vx, vy, vz = collide_point(px, py, pz, vx, vy, vz, planes, spheres, capsules, boxes,
-                                                   p // n_per)
-        x[p, 0] = px
-        x[p, 1] = py
-        x[p, 2] = pz
+        x[p, 0] = x[p, 0] + dt * vx
+        x[p, 1] = x[p, 1] + dt * vy
+        x[p, 2] = x[p, 2] + dt * vz
         v[p, 0] = vx
         v[p, 1] = vy
         v[p, 2] = vz
+        if im > 0.0:  # kinematic particles ignore colliders
+            collide_particle(p, x, v, planes, spheres, capsules, boxes, p // n_per)
 
 
 @njit
