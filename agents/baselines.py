@@ -64,7 +64,9 @@ class ScriptedPolicy:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         if getattr(self.env, "obs_mode", "positions") != "positions":  # image observations: the
             obs = self.env._observe_vector()  # controller reads the positions vector it would observe
-        h = np.asarray(obs[3 * self.handle:3 * self.handle + 3], dtype=np.float64)
+        h = np.array(obs[3 * self.handle:3 * self.handle + 3], dtype=np.float64)
+        if getattr(self.env, "obs_frame", "world") == "sphere":  # x, y observed from the sphere centre
+            h[:2] += self.cfg.sphere_center[:2]
         a, self.index = task.scripted_action(h, self.index, self.waypoints, self.speed, self.cfg,
                                              tol=1e-3)  # float32 observations: mm tolerance
         return a.astype(np.float32)

@@ -280,18 +280,53 @@ def make_vec_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any] | None = N
 
 # -- runs on disk ----------------------------------------------------------------------------------
 def resolve_run(path: str | os.PathLike) -> Path:
-    """The run directory of ``path`` (a run directory, or a model ``.zip`` inside one)."""
+    """The run directory of ``path``: a run directory of train_ppo, an rl-baselines3-zoo run folder
+    (``<log folder>/ppo/<env id>_<n>``), or a model ``.zip`` inside either."""
     p = Path(path)
     if p.is_file() and p.suffix == ".zip":
         p = p.parent.parent if p.parent.name == "checkpoints" else p.parent
-    if not (p / ARGS_FILE).is_file():
-        raise ValueError(f"{str(path)!r} is not a run directory of agents/train_ppo.py (no {ARGS_FILE})")
+    if not (p / ARGS_FILE).is_file() and _zoo_env_dir(p) is None:
+        raise ValueError(f"{str(path)!r} is not a run directory of agents/train_ppo.py (no {ARGS_FILE}) "
+                         f"nor an rl-baselines3-zoo run folder (no <env id>/{ZOO_ARGS_FILE})")
     return p
 
 
+# rl-baselines3-zoo's run folder: <env id>.zip, best_model.zip, rl_model_<n>_steps.zip and
+# <env id>/{args.yml, config.yml, vecnormalize.pkl}; its yml files are dumped OrderedDicts.
+ZOO_ARGS_FILE = "args.yml"
+
+
+class _ZooLoader(yaml.SafeLoader):
+    """Reads the zoo's ``!!python/object/apply:collections.OrderedDict`` dumps as plain dicts
+    without yaml's unsafe loader."""
+
+
+_ZooLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict",
+                           lambda loader, node: dict(loader.construct_sequence(node, deep=True)[0]))
+
+
+def _zoo_env_dir(run: Path) -> Path | None:
+    hits = list(run.glob(f"*/{ZOO_ARGS_FILE}")) if run.is_dir() else []
+    return hits[0].parent if len(hits) == 1 else None
+
+
 def read_run_args(run: Path) -> dict[str, Any]:
-    with open(run / ARGS_FILE) as f:
-        return json.load(f)
+    """A run's settings (its args.json); for a zoo run folder, the same keys read from the zoo's
+    ``args.yml`` and ``config.yml`` (``env``, ``env_kwargs``, ``hyperparams``, ``zoo: True``)."""
+    if (run / ARGS_FILE).is_file():
+        with open(run / ARGS_FILE) as f:
+            return json.load(f)
+    zoo = _zoo_env_dir(run)
+    if zoo is None:
+        raise ValueError(f"{str(run)!r} is not a run directory (no {ARGS_FILE} or <env id>/{ZOO_ARGS_FILE})")
+    with open(zoo / ZOO_ARGS_FILE) as f:
+        args = yaml.load(f, Loader=_ZooLoader)
+    config = {}
+    if (zoo / CONFIG_FILE).is_file():
+        with open(zoo / CONFIG_FILE) as f:
+            config = yaml.load(f, Loader=_ZooLoader) or {}
+    return {"env": args["env"], "env_kwargs": dict(args.get("env_kwargs") or {}), "hyperparams": config,
+            "seed": args.get("seed"), "zoo": True}
 
 
 def _steps_of(path: str) -> int:
@@ -300,7 +335,8 @@ def _steps_of(path: str) -> int:
 
 
 def latest_checkpoint(run: Path) -> Path | None:
-    zips = glob.glob(str(run / "checkpoints" / "rl_model_*_steps.zip"))
+    """The newest ``rl_model_<n>_steps.zip`` (in ``checkpoints/``, or in a zoo run folder itself)."""
+    zips = glob.glob(str(run / "checkpoints" / "rl_model_*_steps.zip")) or glob.glob(str(run / "rl_model_*_steps.zip"))
     return Path(max(zips, key=_steps_of)) if zips else None
 
 
@@ -308,23 +344,26 @@ def model_and_stats(path: str | os.PathLike, which: str = "final") -> tuple[Path
     """``(model.zip, VecNormalize pickle or None)`` of a run.
 
     ``path`` is a run directory (``which`` = ``"final"``, ``"best"`` or ``"latest"`` checkpoint; a run
-    without a final model falls back to its latest checkpoint) or a model ``.zip`` file.
+    without a final model falls back to its latest checkpoint), a zoo run folder, or a model ``.zip``.
     """
+    if which not in ("final", "best", "latest"):
+        raise ValueError(f"which must be 'final', 'best' or 'latest', got {which!r}")
     p = Path(path)
+    zoo = _zoo_env_dir(p.parent if p.suffix == ".zip" else p)
     if p.is_file() and p.suffix == ".zip":
         model = p
     else:
         run = resolve_run(p)
-        choices = {"final": run / MODEL_FILE, "best": run / BEST_MODEL_FILE}
-        if which not in (*choices, "latest"):
-            raise ValueError(f"which must be 'final', 'best' or 'latest', got {which!r}")
-        model = choices.get(which)
+        final = run / (f"{zoo.name}.zip" if zoo is not None else MODEL_FILE)
+        model = {"final": final, "best": run / BEST_MODEL_FILE}.get(which)
         if model is None or not model.is_file():
             model = latest_checkpoint(run)
         if model is None or not model.is_file():
             raise ValueError(f"run {str(run)!r} has no {which} model and no checkpoint")
-    if model.parent.name == "checkpoints":
+    if model.name.startswith("rl_model_"):
         stats = model.parent / model.name.replace("rl_model_", "rl_model_vecnormalize_").replace(".zip", ".pkl")
+    elif zoo is not None:
+        stats = zoo / VECNORM_FILE
     else:
         stats = model.parent / VECNORM_FILE
     return model, (stats if stats.is_file() else None)

@@ -140,6 +140,37 @@ def test_evaluate_uses_vecnormalize_and_repeats_exactly(cloth_run, tmp_path):
         evaluate.evaluate([*argv, "--seed", "6", "--reuse", str(tmp_path / "r.json")])
 
 
+def test_evaluate_reads_an_rl_zoo_run_folder(cloth_run, tmp_path):
+    """The layout rl_zoo3.train writes (its yml files are dumped OrderedDicts): the same policy
+    evaluates to the same results as the train_ppo run it was copied from."""
+    import shutil
+    from collections import OrderedDict
+
+    import yaml
+
+    zoo = tmp_path / "ppo" / "ClothDrag-v0_1"
+    (zoo / "ClothDrag-v0").mkdir(parents=True)
+    shutil.copy(cloth_run / "model.zip", zoo / "ClothDrag-v0.zip")
+    shutil.copy(cloth_run / "vecnormalize.pkl", zoo / "ClothDrag-v0" / "vecnormalize.pkl")
+    with open(zoo / "ClothDrag-v0" / "args.yml", "w") as f:
+        yaml.dump(OrderedDict([("algo", "ppo"), ("env", "ClothDrag-v0"), ("env_kwargs", TINY), ("seed", 0)]), f)
+    with open(zoo / "ClothDrag-v0" / "config.yml", "w") as f:
+        yaml.dump(OrderedDict([("n_envs", 2), ("normalize", "True")]), f)
+    assert "python/object/apply:collections.OrderedDict" in (zoo / "ClothDrag-v0" / "args.yml").read_text()
+
+    assert common.resolve_run(zoo) == zoo and common.resolve_run(zoo / "ClothDrag-v0.zip") == zoo
+    args = common.read_run_args(zoo)
+    assert args["env"] == "ClothDrag-v0" and args["env_kwargs"] == TINY and args["zoo"]
+    model, stats = common.model_and_stats(zoo)
+    assert model.name == "ClothDrag-v0.zip" and stats == zoo / "ClothDrag-v0" / "vecnormalize.pkl"
+    argv = ["--episodes", "2", "--seed", "5", "--baselines"]
+    ours = evaluate.evaluate([str(cloth_run), *argv])["policies"]["PPO tiny"]["episodes"]
+    theirs = evaluate.evaluate([str(zoo), *argv])["policies"]["PPO ClothDrag-v0_1"]["episodes"]
+    assert theirs == ours
+    with pytest.raises(ValueError, match="has no best model"):
+        common.model_and_stats(zoo, "best")
+
+
 def test_resume_continues_the_run_and_its_curve(cloth_run, tmp_path):
     import shutil
 

@@ -211,6 +211,7 @@ BAD_ENV = {
     "image_size": [("64", T), (None, T), ((64.0, 64.0), T), ((64,), V), ((4, 64), V), ((64, 2000), V)],
     "camera": [("front", T), (3, T), Bad({"fov": 40}, V), Bad({"fov_y": 0.0}, V, None, "fov_y")],
     "image_state": [(3, T), (True, T), ("all", V), Bad("extras", V, None, "image_state")],  # positions mode
+    "obs_frame": [(3, T), (None, T), (["sphere"], T), ("cloth", V), ("Sphere", V)],
 }
 # No range: True or False; a VariationSpace (which checks its own fields).
 ENV_FLAGS = {"observe_velocities", "observe_sphere", "terminate_on_success", "variation_space"}

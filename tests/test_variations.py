@@ -104,6 +104,20 @@ def test_cache_is_used_warm_and_rebuilt_when_stale_or_corrupt(tmp_path):
     assert len(list(tmp_path.glob("variations-test-*.npz"))) == 2
 
 
+def test_cache_key_covers_the_code_the_targets_come_from(monkeypatch):
+    """An edit to the simulator, the task or its compiled metrics (they decide which candidates are
+    kept) is another cache key; the env's observation code is not part of it."""
+    from pathlib import Path
+
+    base = V._source_hash()
+    read = Path.read_bytes
+    for name in ("_task_kernels.py", "task.py", "variations.py", "solver.py"):
+        monkeypatch.setattr(Path, "read_bytes", lambda p, n=name: read(p) + (b"#" if p.name == n else b""))
+        assert V._source_hash() != base, name
+    monkeypatch.setattr(Path, "read_bytes", lambda p: read(p) + (b"#" if p.name == "cloth_drag.py" else b""))
+    assert V._source_hash() == base
+
+
 def test_variation_env_observes_the_scene_and_resets_to_a_chosen_variation():
     env = gym.make("ClothDrag-v1", variations="test", num_variations=N, observe_material=True)
     u = env.unwrapped
@@ -128,11 +142,40 @@ def test_variation_env_observes_the_scene_and_resets_to_a_chosen_variation():
         gym.make("ClothDrag-v1").reset(options={"variation": 0})
 
 
+def test_sphere_frame_observes_positions_from_the_sphere_centre():
+    """obs_frame="sphere": particle x, y minus the scene's sphere centre, the rest as in "world";
+    within the space for every variation's sphere."""
+    kw = dict(variations="test", num_variations=N)
+    world, rel = gym.make("ClothDrag-v1", **kw), gym.make("ClothDrag-v1", obs_frame="sphere", **kw)
+    n3 = 3 * world.unwrapped.cfg.n_particles
+    rng = np.random.default_rng(0)
+    for i in range(N):
+        a, _ = world.reset(seed=i, options={"variation": i})
+        b, _ = rel.reset(seed=i, options={"variation": i})
+        for _ in range(3):
+            act = rng.uniform(-1, 1, 3).astype(np.float32)
+            a, b = world.step(act)[0], rel.step(act)[0]
+        c = world.unwrapped.variations.sphere_center[i].astype(np.float32)
+        expect = a.copy()
+        expect[0:n3:3] -= c[0]
+        expect[1:n3:3] -= c[1]
+        np.testing.assert_array_equal(b, expect)
+        assert rel.observation_space.contains(b)
+    # The scripted controller reads the handle from either frame and plays the same episode.
+    runs = [run_episode(e, ScriptedPolicy(e), seed=5, options={"variation": 2}) for e in (world, rel)]
+    assert runs[0]["torn"] == runs[1]["torn"] == 0
+    assert runs[1]["drape_score"] == pytest.approx(runs[0]["drape_score"], abs=0.02)
+    assert rel.observation_space.shape == world.observation_space.shape
+    lo, hi = rel.observation_space.low, world.observation_space.low
+    assert lo[0] < hi[0] and lo[2] == hi[2] and np.array_equal(lo[n3:], hi[n3:])  # x shifted, z and extras not
+
+
 FAST = dict(substep_bound="spectral", substep_safety=0.9, dtype="float32")
 
 
-@pytest.mark.parametrize("space, extra", [(None, {}), (V.VariationSpace(wind=0.3), {}), (None, FAST)],
-                         ids=["default", "wind", "fast"])  # fast: the set's substeps from the spectral bound
+@pytest.mark.parametrize("space, extra", [(None, {}), (V.VariationSpace(wind=0.3), {}), (None, FAST),
+                                          (None, {"obs_frame": "sphere"})],
+                         ids=["default", "wind", "fast", "sphere-frame"])  # fast: the set's substeps from the spectral bound
 def test_native_vector_env_with_variations_equals_sync_vector_env(space, extra):
     n, steps = 4, 6
     kw = dict(variations="train", num_variations=N, variation_space=space, observe_material=True,
@@ -155,7 +198,7 @@ def test_native_vector_env_with_variations_equals_sync_vector_env(space, extra):
         seen |= set(r1[4]["variation"].tolist())
     assert len(seen) > 1
     assert native.unwrapped.solver.substeps == native.unwrapped.variations.substeps
-    if extra:  # fewer substeps than the Gershgorin bound's set
+    if extra.get("substep_bound"):  # fewer substeps than the Gershgorin bound's set
         assert native.unwrapped.variations.substeps < V.set_substeps(BASE, V.VariationSpace())
     native.close()
     sync.close()

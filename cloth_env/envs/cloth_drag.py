@@ -18,6 +18,18 @@ from .camera import MODES as IMAGE_MODES, Camera, grid_triangles, render_batch, 
 
 OBS_MODES = ("positions", *IMAGE_MODES)  # positions, depth, rgb, rgbd
 IMAGE_STATES = ("extras", "positions")
+OBS_FRAMES = ("world", "sphere")  # the frame of the observed particle positions
+
+
+def _sphere_frame(obs: np.ndarray, spheres: np.ndarray, n: int) -> np.ndarray:
+    """``obs_frame="sphere"``: particle x, y (the first ``3n`` entries) measured from the sphere
+    centre's x, y, in place. A sphere moved on the ground then moves the drape it asks for by
+    the same offset in world coordinates but not in these, which is what a policy should
+    generalise over. ``spheres`` (..., 4) matches ``obs`` (..., W) float32."""
+    c = np.asarray(spheres, dtype=np.float32)
+    obs[..., 0:3 * n:3] -= c[..., 0:1]
+    obs[..., 1:3 * n:3] -= c[..., 1:2]
+    return obs
 
 
 def make_camera(camera, width: int, height: int) -> Camera:
@@ -96,6 +108,10 @@ class ClothDragEnv(gym.Env):
     is camera-space z over [near, far] = [0.4, 2.0] m → 0..255, background 255.
     ``image_state="extras"`` / ``"positions"`` gives ``Dict(image, state)``, ``state`` being the
     entries after the particles (sphere, material, time) or the whole vector above.
+    ``obs_frame="sphere"`` measures the particles' x, y from the sphere centre's x, y instead of
+    the pin's world frame (z, velocities and the appended entries unchanged; bounds shifted by
+    the sphere's range), so a moved sphere does not move the drape it asks for in the
+    observation.
 
     ## Rewards
     The *target drape* ``x*`` is the cloth configuration that the scripted controller
@@ -157,7 +173,7 @@ class ClothDragEnv(gym.Env):
     ``sphere_radius``, ``friction``, tearing ``max_force``, ``drag``, ``wind``/``gust_std``/
     ``gust_tau``, ``dt``, ``substeps``, ``integrator``, ``substep_bound``, ``substep_safety``,
     ``dtype``, ``max_handle_speed``, workspace, start noise, reward weights), plus ``observe_velocities``, ``observe_sphere``,
-    ``terminate_on_success``, ``horizon``, ``observe_time``, ``render_size`` (W, H pixels) and ``target`` (an (N, 3) array that
+    ``terminate_on_success``, ``horizon``, ``observe_time``, ``obs_frame`` (``"world"`` or ``"sphere"``), ``render_size`` (W, H pixels) and ``target`` (an (N, 3) array that
     replaces the scripted target drape). ``max_force`` is per spring: a coarser grid has longer
     springs that carry more force at the same cloth tension, so scale it with the grid spacing
     (e.g. 4.5 N for 6 × 6); the env warns when its start or target drape is already torn.
@@ -200,6 +216,7 @@ class ClothDragEnv(gym.Env):
       ``reward_mode``/``progress_epsilon`` (reward shaping), ``horizon``/``observe_time``,
       ``ground_friction``, ``max_strain``, ``scripted_plan``/``handle_reach``. With
       ``observe_sphere`` the sphere is now observed as centre and radius (4 values, was 3).
+      ``obs_frame`` (default ``"world"``, unchanged) works with both ids.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
@@ -211,8 +228,9 @@ class ClothDragEnv(gym.Env):
                  variations: str | None = None, num_variations: int | None = None,
                  variation_space: VariationSpace | None = None, observe_material: bool = False,
                  obs_mode: str = "positions", image_size: tuple[int, int] = (64, 64), camera=None,
-                 image_state: str | None = None, **kwargs) -> None:
+                 image_state: str | None = None, obs_frame: str = "world", **kwargs) -> None:
         check.choice("render_mode", render_mode, self.metadata["render_modes"], none=True)
+        self.obs_frame = check.choice("obs_frame", obs_frame, OBS_FRAMES)
         self.cfg = cfg = TaskConfig.from_kwargs(**kwargs)
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / cfg.dt))}
@@ -264,7 +282,14 @@ class ClothDragEnv(gym.Env):
             cfg, self.observe_velocities, self.observe_sphere, self.observe_time,
             sphere_bounds=None if var is None else var.sphere_bounds(),
             material_bounds=var.material_bounds() if self.observe_material else None)
-        self._obs_low, self._obs_high = low.astype(np.float64), high.astype(np.float64)
+        self._obs_low, self._obs_high = low.astype(np.float64), high.astype(np.float64)  # clipped to (world)
+        if self.obs_frame == "sphere":  # the space of x, y − sphere centre (1 mm more for float32 rounding)
+            c_lo, c_hi = (var.sphere_bounds() if var is not None else (np.asarray(cfg.sphere_center),) * 2)
+            n3 = 3 * m.n_particles
+            low, high = low.copy(), high.copy()
+            for j in (0, 1):
+                low[j:n3:3] -= c_hi[j] + 1e-3
+                high[j:n3:3] -= c_lo[j] - 1e-3
         self.obs_mode = check.choice("obs_mode", obs_mode, OBS_MODES)
         self.image_state = check.choice("image_state", image_state, IMAGE_STATES, none=True)
         w, h = check.int_vector("image_size", image_size, 2, 8, 1024,
@@ -480,11 +505,12 @@ class ClothDragEnv(gym.Env):
         return {"image": img, "state": vec if self.image_state == "positions" else vec[..., self._extras:]}
 
     def _observe_vector(self) -> np.ndarray:
-        return task.observation(self.state.x, self.state.v if self.observe_velocities else None,
-                                self._sphere if self.observe_sphere else None,
-                                self._obs_low, self._obs_high,
-                                self._steps / self.horizon if self.observe_time else None,
-                                self.variations.material(self._variation) if self.observe_material else None)
+        obs = task.observation(self.state.x, self.state.v if self.observe_velocities else None,
+                               self._sphere if self.observe_sphere else None,
+                               self._obs_low, self._obs_high,
+                               self._steps / self.horizon if self.observe_time else None,
+                               self.variations.material(self._variation) if self.observe_material else None)
+        return obs if self.obs_frame == "world" else _sphere_frame(obs, self._sphere, self.model.n_particles)
 
     def _unstable(self):
         """Non-finite state: end with the last finite observation and metrics, reward 0."""

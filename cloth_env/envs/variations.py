@@ -387,10 +387,12 @@ def cache_dir() -> Path:
 
 
 def _source_hash() -> str:
-    """Hash of the code the cached arrays come from: the simulator and the task."""
+    """Hash of the code the cached arrays come from: the simulator and the task, with the task's
+    compiled metrics (coverage and strain decide which candidates are kept)."""
     root = Path(__file__).resolve().parents[1]
     h = hashlib.sha256()
-    for p in sorted([*(root / "sim").rglob("*.py"), root / "envs" / "task.py", Path(__file__).resolve()]):
+    task = [root / "envs" / f for f in ("task.py", "_task_kernels.py")]
+    for p in sorted([*(root / "sim").rglob("*.py"), *task, Path(__file__).resolve()]):
         h.update(p.relative_to(root).as_posix().encode())
         h.update(p.read_bytes())
     return h.hexdigest()

@@ -10,8 +10,11 @@ print("| run | env steps | wall time (s) | env-steps/s (incl. updates) | rollout
 print("|---|---|---|---|---|---|---|---|")
 for run in sys.argv[1:]:
     s = json.loads((Path(run) / "train_stats.json").read_text())
-    print(f"| {Path(run).name} | {s['timesteps']:,} | {s['wall_time_s']:.0f} | {s['env_steps_per_s']:.0f} | "
-          f"{s['rollout_s']:.0f} | {s['update_s']:.0f} | {s['learner_share']:.1%} | {s['time_limit_reached']} |")
+    sessions = s.get("sessions") or [s]  # a resumed run: the sums over its sessions
+    wall, roll, upd = (sum(x[k] for x in sessions) for k in ("wall_time_s", "rollout_s", "update_s"))
+    name = Path(run).name + (f" ({len(sessions)} sessions)" if len(sessions) > 1 else "")
+    print(f"| {name} | {s['timesteps']:,} | {wall:.0f} | {s['timesteps'] / wall:.0f} | "
+          f"{roll:.0f} | {upd:.0f} | {upd / (roll + upd):.1%} | {s['time_limit_reached']} |")
 print()
 print("Rollouts include the env steps, the policy's forward passes and the periodic evaluations "
       "(which run inside the rollout); the updates are PPO's gradient epochs.")
