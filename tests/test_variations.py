@@ -161,7 +161,8 @@ def test_sphere_frame_observes_positions_from_the_sphere_centre():
         expect[1:n3:3] -= c[1]
         np.testing.assert_array_equal(b, expect)
         assert rel.observation_space.contains(b)
-    # The scripted controller reads the handle from either frame and plays the same episode.
+    # The scripted controller reads the handle from either frame and plays the same episode, up to
+    # the float32 rounding of the shifted handle position (its waypoint tolerance is 1 mm), hence approx.
     runs = [run_episode(e, ScriptedPolicy(e), seed=5, options={"variation": 2}) for e in (world, rel)]
     assert runs[0]["torn"] == runs[1]["torn"] == 0
     assert runs[1]["drape_score"] == pytest.approx(runs[0]["drape_score"], abs=0.02)
