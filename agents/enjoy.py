@@ -79,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="play on this scene-variation set (e.g. test: held-out scenes)")
     p.add_argument("--variation-ids", type=int, nargs="+", default=None, metavar="I",
                    help="with --variations: the scenes to record, one episode each")
+    p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KW",
+                   help="env arguments that replace the run's own (JSON object or key=value pairs), e.g. the "
+                        "default physics for a policy trained at the fast setting")
     p.add_argument("--every", type=int, default=1, help="keep every k-th frame (smaller files)")
     p.add_argument("--fps", type=float, default=None, help="playback rate (default: the env's render_fps / every)")
     return p
@@ -93,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--fps must be > 0, got {args.fps}")
         run = common.resolve_run(args.run)
         cfg = common.read_run_args(run)
-        kwargs = dict(cfg["env_kwargs"])
+        kwargs = {**cfg["env_kwargs"], **common.parse_kwargs(args.env_kwargs)}
         if args.variations:
             kwargs["variations"] = args.variations
         elif args.variation_ids:

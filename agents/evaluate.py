@@ -185,12 +185,25 @@ def table_from_json(path: str | Path) -> tuple[str, dict[str, Any]]:
     for name, entry in results["policies"].items():
         s = entry["summary"]
         rows.append((f"PPO, mean ± std over {s['runs']} runs" if name == "PPO over runs" else name, s))
-    return format_table(rows), results
+    return format_table(rows) + _gap_line(results.get("gap")), results
 
 
 def _describe(env_id: str, env_kwargs: dict, seeds: list[int]) -> str:
     return (f"Env `{env_id}` {json.dumps(env_kwargs) if env_kwargs else '(default scene)'}, "
             f"{len(seeds)} episodes per policy on seeds {seeds[0]}…{seeds[-1]}")
+
+
+def _describe_splits(env_id: str, env_kwargs: dict, splits: dict[str, Any]) -> str:
+    first = next(iter(splits.values()))["seeds"][0]
+    return (f"{env_id} {env_kwargs}, scene variations {', '.join(splits)} "
+            f"(episode i: variation i, seed {first} + i)")
+
+
+def _gap_line(gap: dict[str, float] | None) -> str:
+    if not gap:
+        return ""
+    return "\n\nGeneralisation gap (mean final drape score, train − test): " + "; ".join(
+        f"{k} {v:+.3f}" for k, v in gap.items())
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -200,7 +213,9 @@ def build_parser() -> argparse.ArgumentParser:
                                            "them); none: baselines only, on --env / --env-kwargs")
     p.add_argument("--env", default=common.DEFAULT_ENV_ID, help="env id when no run is given")
     p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KW",
-                   help="env arguments when no run is given (JSON object or key=value pairs)")
+                   help="env arguments when no run is given (JSON object or key=value pairs); with runs, "
+                        "arguments that replace the runs' own, e.g. to evaluate a policy trained at the fast "
+                        "physics setting on the default physics (they must not change the observation)")
     p.add_argument("--episodes", type=int, default=None,
                    help="evaluation episodes per policy (default 20; with --variations, one per scene of the set)")
     p.add_argument("--variations", nargs="+", choices=("train", "test"), default=None, metavar="SPLIT",
@@ -237,8 +252,9 @@ def evaluate(argv: list[str] | None = None) -> dict[str, Any]:
         moved = re.search(r"--json (\S+)", stored or "")
         if moved and Path(moved.group(1)) != Path(args.from_json):
             source += f", whose `--json` file is now `{args.from_json}`"
-        report.write(args.markdown, f"{_describe(results['env'], results['env_kwargs'], results['seeds'])}, "
-                                    f"deterministic actions.\n\n{table}",
+        where = (_describe_splits(results["env"], results["env_kwargs"], results["splits"]) if "splits" in results
+                 else _describe(results["env"], results["env_kwargs"], results["seeds"]))
+        report.write(args.markdown, f"{where}, deterministic actions.\n\n{table}",
                      source=source)
         return results
     if args.episodes is not None and args.episodes < 1:
@@ -248,10 +264,9 @@ def evaluate(argv: list[str] | None = None) -> dict[str, Any]:
     seeds = [args.seed + i for i in range(args.episodes or 20)]
     runs = [common.resolve_run(r) for r in args.runs]
     configs = [common.read_run_args(r) for r in runs]
+    overrides = common.parse_kwargs(args.env_kwargs)
     if configs:
-        if args.env_kwargs:
-            raise ValueError("--env-kwargs is only for evaluating baselines without a run")
-        env_id, env_kwargs = configs[0]["env"], configs[0]["env_kwargs"]
+        env_id, env_kwargs = configs[0]["env"], {**configs[0]["env_kwargs"], **overrides}
     else:
         env_id, env_kwargs = args.env, common.parse_kwargs(args.env_kwargs)
     reused = {}
@@ -262,7 +277,7 @@ def evaluate(argv: list[str] | None = None) -> dict[str, Any]:
                              f"other seeds or env arguments; evaluate the baselines again")
         reused = {k: v for k, v in old["policies"].items() if not k.startswith("PPO")}
     for r, c in zip(runs, configs):
-        if (c["env"], c["env_kwargs"]) != (env_id, env_kwargs):
+        if (c["env"], {**c["env_kwargs"], **overrides}) != (env_id, env_kwargs):
             raise ValueError(f"run {str(r)!r} was trained on {c['env']} {c['env_kwargs']}, "
                              f"not {env_id} {env_kwargs}: evaluate runs of one env together")
 
@@ -312,16 +327,15 @@ def _evaluate_splits(args, argv, report) -> dict[str, Any]:
     ``seed + i``), one table, plus the train − test gap when both splits are asked for."""
     runs = [common.resolve_run(r) for r in args.runs]
     configs = [common.read_run_args(r) for r in runs]
+    overrides = common.parse_kwargs(args.env_kwargs)
     if configs:
-        if args.env_kwargs:
-            raise ValueError("--env-kwargs is only for evaluating baselines without a run")
-        env_id, base_kwargs = configs[0]["env"], dict(configs[0]["env_kwargs"])
+        env_id, base_kwargs = configs[0]["env"], {**configs[0]["env_kwargs"], **overrides}
         for r, c in zip(runs, configs):
-            if c["env"] != env_id or {k: v for k, v in c["env_kwargs"].items() if k != "variations"} != \
+            if c["env"] != env_id or {k: v for k, v in {**c["env_kwargs"], **overrides}.items() if k != "variations"} != \
                     {k: v for k, v in base_kwargs.items() if k != "variations"}:
                 raise ValueError(f"run {str(r)!r} was trained on {c['env']} {c['env_kwargs']}: evaluate runs of one env together")
     else:
-        env_id, base_kwargs = args.env, common.parse_kwargs(args.env_kwargs)
+        env_id, base_kwargs = args.env, overrides
     policies: dict[str, Callable[[gym.Env, int], Policy]] = {}
     for path, run, config in zip(args.runs, runs, configs):
         model, stats = common.model_and_stats(path, args.model)
@@ -361,15 +375,10 @@ def _evaluate_splits(args, argv, report) -> dict[str, Any]:
             rows.append((label, summarize_runs(ppo)))
             results["policies"][label] = {"summary": rows[-1][1]}
         env.close()
-    table = format_table(rows)
-    gaps = ""
     if {"train", "test"} <= set(args.variations):
-        gaps = "\n\nGeneralisation gap (mean final drape score, train − test): " + "; ".join(
-            f"{k} {v['train'] - v['test']:+.3f}" for k, v in means.items())
         results["gap"] = {k: v["train"] - v["test"] for k, v in means.items()}
-    where = (f"{env_id} {base_kwargs}, scene variations {', '.join(args.variations)} "
-             f"(episode i: variation i, seed {args.seed} + i)")
-    return _finish(args, argv, report, where, table + gaps, results)
+    table = format_table(rows) + _gap_line(results.get("gap"))
+    return _finish(args, argv, report, _describe_splits(env_id, base_kwargs, results["splits"]), table, results)
 
 
 def main(argv: list[str] | None = None) -> int:

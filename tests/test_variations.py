@@ -226,6 +226,13 @@ def test_train_on_train_scenes_evaluate_on_held_out_ones(tmp_path):
                              "--baselines", "scripted", "--json", str(tmp_path / "e.json")])
     assert set(out["gap"]) == {"PPO var", "scripted"}
     assert out["splits"]["test"]["variations"] == [0, 1]
+    again = evaluate.evaluate(["--from-json", str(tmp_path / "e.json"), "--md", str(tmp_path / "e.md")])
+    assert again["gap"] == out["gap"] and "Generalisation gap" in (tmp_path / "e.md").read_text()
+    # --env-kwargs with a run replaces the run's own arguments (a policy trained at one physics
+    # setting, evaluated at another); the rest of the run's arguments stay
+    other = evaluate.evaluate([str(run), "--variations", "test", "--episodes", "1", "--baselines",
+                               "--env-kwargs", "substep_safety=0.4"])
+    assert other["env_kwargs"] == {"variations": "train", "num_variations": N, "substep_safety": 0.4}
     assert plot_curves.main([str(run), "--with-train", "--out", str(tmp_path / "c.png")]) == 0
     assert enjoy.main([str(run), "--variations", "test", "--variation-ids", "0", "1", "--every", "50",
-                       "--out", str(tmp_path / "p.gif")]) == 0
+                       "--env-kwargs", "substep_safety=0.4", "--out", str(tmp_path / "p.gif")]) == 0
