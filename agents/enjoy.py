@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents import common
-from agents.evaluate import baseline_policies, ppo_policy, reset_policy, run_frame_stack
+from agents.evaluate import baseline_policies, check_overrides, ppo_policy, reset_policy, run_frame_stack
 
 
 def record(env: gym.Env, make_policy, seeds: list[int], every: int = 1,
@@ -96,11 +96,15 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--fps must be > 0, got {args.fps}")
         run = common.resolve_run(args.run)
         cfg = common.read_run_args(run)
-        kwargs = {**cfg["env_kwargs"], **common.parse_kwargs(args.env_kwargs)}
+        overrides = common.parse_kwargs(args.env_kwargs)
+        kwargs = {**cfg["env_kwargs"], **overrides}
         if args.variations:
             kwargs["variations"] = args.variations
         elif args.variation_ids:
             raise ValueError("--variation-ids needs --variations train or test")
+        if not args.baseline:
+            split = {"variations": kwargs["variations"]} if "variations" in kwargs else {}
+            check_overrides(cfg["env"], {**cfg["env_kwargs"], **split}, {**overrides, **split})
         env = gym.make(cfg["env"], render_mode="rgb_array", **kwargs)
         if args.baseline:
             make = next(iter(baseline_policies([args.baseline]).values()))

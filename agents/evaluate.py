@@ -188,6 +188,21 @@ def table_from_json(path: str | Path) -> tuple[str, dict[str, Any]]:
     return format_table(rows) + _gap_line(results.get("gap")), results
 
 
+def check_overrides(env_id: str, run_kwargs: dict[str, Any], overrides: dict[str, Any]) -> None:
+    """``--env-kwargs`` with a run may change the scene or the physics, not what the policy sees:
+    ``ValueError`` if the run's env and the overridden one observe different spaces."""
+    if not overrides:
+        return
+    seen = []
+    for kwargs in (run_kwargs, {**run_kwargs, **overrides}):
+        env = gym.make(env_id, **kwargs)
+        seen.append(env.observation_space)
+        env.close()
+    if seen[0] != seen[1]:
+        raise ValueError(f"--env-kwargs {overrides} changes the observation the run was trained on "
+                         f"({seen[0]} → {seen[1]}); give only arguments that keep it")
+
+
 def _describe(env_id: str, env_kwargs: dict, seeds: list[int]) -> str:
     return (f"Env `{env_id}` {json.dumps(env_kwargs) if env_kwargs else '(default scene)'}, "
             f"{len(seeds)} episodes per policy on seeds {seeds[0]}…{seeds[-1]}")
@@ -267,6 +282,7 @@ def evaluate(argv: list[str] | None = None) -> dict[str, Any]:
     overrides = common.parse_kwargs(args.env_kwargs)
     if configs:
         env_id, env_kwargs = configs[0]["env"], {**configs[0]["env_kwargs"], **overrides}
+        check_overrides(env_id, configs[0]["env_kwargs"], overrides)
     else:
         env_id, env_kwargs = args.env, common.parse_kwargs(args.env_kwargs)
     reused = {}
@@ -330,6 +346,8 @@ def _evaluate_splits(args, argv, report) -> dict[str, Any]:
     overrides = common.parse_kwargs(args.env_kwargs)
     if configs:
         env_id, base_kwargs = configs[0]["env"], {**configs[0]["env_kwargs"], **overrides}
+        first = {"variations": args.variations[0]}  # a set the evaluation loads anyway
+        check_overrides(env_id, {**configs[0]["env_kwargs"], **first}, {**overrides, **first})
         for r, c in zip(runs, configs):
             if c["env"] != env_id or {k: v for k, v in {**c["env_kwargs"], **overrides}.items() if k != "variations"} != \
                     {k: v for k, v in base_kwargs.items() if k != "variations"}:

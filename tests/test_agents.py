@@ -138,6 +138,11 @@ def test_evaluate_uses_vecnormalize_and_repeats_exactly(cloth_run, tmp_path):
     assert json.loads(json.dumps(reused["policies"])) == json.loads((tmp_path / "r.json").read_text())["policies"]
     with pytest.raises(ValueError, match="other seeds"):
         evaluate.evaluate([*argv, "--seed", "6", "--reuse", str(tmp_path / "r.json")])
+    # --env-kwargs with a run replaces its arguments, but not what the policy observes
+    other = evaluate.evaluate([str(cloth_run), "--episodes", "1", "--baselines", "--env-kwargs", "substep_safety=0.4"])
+    assert other["env_kwargs"] == {**TINY, "substep_safety": 0.4}
+    with pytest.raises(ValueError, match="--env-kwargs .*observation"):
+        evaluate.evaluate([str(cloth_run), "--episodes", "1", "--baselines", "--env-kwargs", "observe_velocities=true"])
 
 
 def test_evaluate_reads_an_rl_zoo_run_folder(cloth_run, tmp_path):

@@ -233,6 +233,11 @@ def test_train_on_train_scenes_evaluate_on_held_out_ones(tmp_path):
     other = evaluate.evaluate([str(run), "--variations", "test", "--episodes", "1", "--baselines",
                                "--env-kwargs", "substep_safety=0.4"])
     assert other["env_kwargs"] == {"variations": "train", "num_variations": N, "substep_safety": 0.4}
+    with pytest.raises(ValueError, match="--env-kwargs .*observation"):  # not what the policy sees
+        evaluate.evaluate([str(run), "--variations", "test", "--episodes", "1", "--baselines",
+                           "--env-kwargs", "observe_velocities=true"])
     assert plot_curves.main([str(run), "--with-train", "--out", str(tmp_path / "c.png")]) == 0
     assert enjoy.main([str(run), "--variations", "test", "--variation-ids", "0", "1", "--every", "50",
                        "--env-kwargs", "substep_safety=0.4", "--out", str(tmp_path / "p.gif")]) == 0
+    assert enjoy.main([str(run), "--variations", "test", "--env-kwargs", "observe_velocities=true",
+                       "--out", str(tmp_path / "q.gif")]) == 2
