@@ -233,6 +233,9 @@ def test_train_on_train_scenes_evaluate_on_held_out_ones(tmp_path):
     other = evaluate.evaluate([str(run), "--variations", "test", "--episodes", "1", "--baselines",
                                "--env-kwargs", "substep_safety=0.4"])
     assert other["env_kwargs"] == {"variations": "train", "num_variations": N, "substep_safety": 0.4}
+    same_scene = [r["policies"]["PPO var [test]"]["episodes"][0] for r in (out, other)]  # seed 1000, variation 0
+    assert same_scene[0]["seed"] == same_scene[1]["seed"] and same_scene[0]["variation"] == same_scene[1]["variation"]
+    assert same_scene[0]["drape_score"] != same_scene[1]["drape_score"]  # the override reached the physics
     with pytest.raises(ValueError, match="--env-kwargs .*observation"):  # not what the policy sees
         evaluate.evaluate([str(run), "--variations", "test", "--episodes", "1", "--baselines",
                            "--env-kwargs", "observe_velocities=true"])
