@@ -203,6 +203,21 @@ def check_overrides(env_id: str, run_kwargs: dict[str, Any], overrides: dict[str
                          f"({seen[0]} → {seen[1]}); give only arguments that keep it")
 
 
+def check_best_model(which: str, runs: list[Path], configs: list[dict], splits: list[str | None]) -> None:
+    """``--model best`` is the checkpoint ``EvalCallback`` scored highest on the run's evaluation env.
+    When that env drew the test scenes (``--eval-env-kwargs variations=test``, as the held-out runs do
+    for their curves), scoring it on the test scenes reports a model picked on them: ``ValueError``."""
+    if which != "best" or "test" not in splits:
+        return
+    for run, config in zip(runs, configs):
+        flags = config.get("flags") or {}
+        picked_on = {**config["env_kwargs"], **common.parse_kwargs(flags.get("eval_env_kwargs"))}.get("variations")
+        if picked_on == "test":
+            raise ValueError(f"--model best: {str(run)!r} chose its best_model.zip on the test scenes "
+                             f"(--eval-env-kwargs variations=test), so its test score would be selected on the "
+                             f"test set; evaluate --model final (or latest), or score the best model on 'train'")
+
+
 def _describe(env_id: str, env_kwargs: dict, seeds: list[int]) -> str:
     return (f"Env `{env_id}` {json.dumps(env_kwargs) if env_kwargs else '(default scene)'}, "
             f"{len(seeds)} episodes per policy on seeds {seeds[0]}…{seeds[-1]}")
@@ -239,7 +254,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1000,
                    help="seed of the first episode (then +1 each); 1000 is agents/baselines.py's")
     p.add_argument("--model", choices=("final", "best", "latest"), default="final",
-                   help="which model of each run (final, best by EvalCallback, latest checkpoint)")
+                   help="which model of each run (final, best by EvalCallback, latest checkpoint); 'best' is "
+                        "refused on the test scenes when the run's EvalCallback picked it there")
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of the policy mean")
     p.add_argument("--baselines", nargs="*", default=["random", "scripted"], metavar="NAME",
                    help=f"baselines from agents/baselines.py to evaluate on the same seeds, of {list(BASELINES)} "
@@ -292,6 +308,7 @@ def evaluate(argv: list[str] | None = None) -> dict[str, Any]:
             raise ValueError(f"--reuse {args.reuse}: it was measured on {old['env']} {old['env_kwargs']} with "
                              f"other seeds or env arguments; evaluate the baselines again")
         reused = {k: v for k, v in old["policies"].items() if not k.startswith("PPO")}
+    check_best_model(args.model, runs, configs, [env_kwargs.get("variations")])
     for r, c in zip(runs, configs):
         if (c["env"], {**c["env_kwargs"], **overrides}) != (env_id, env_kwargs):
             raise ValueError(f"run {str(r)!r} was trained on {c['env']} {c['env_kwargs']}, "
@@ -354,6 +371,7 @@ def _evaluate_splits(args, argv, report) -> dict[str, Any]:
                 raise ValueError(f"run {str(r)!r} was trained on {c['env']} {c['env_kwargs']}: evaluate runs of one env together")
     else:
         env_id, base_kwargs = args.env, overrides
+    check_best_model(args.model, runs, configs, args.variations)
     policies: dict[str, Callable[[gym.Env, int], Policy]] = {}
     for path, run, config in zip(args.runs, runs, configs):
         model, stats = common.model_and_stats(path, args.model)

@@ -84,6 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="env steps between checkpoints (default: total/10); 0 disables checkpoints")
     p.add_argument("--time-limit", type=float, default=None, metavar="MINUTES",
                    help="stop training (and save) after this many minutes of wall time")
+    p.add_argument("--schedule-progress", choices=("steps", "budget"), default="steps",
+                   help="what the hyperparameter schedules (lin_<x>) count: steps (SB3's progress, "
+                        "num_timesteps / total) or budget (whichever of --total-timesteps and --time-limit "
+                        "runs out first, so lin_<x> reaches 0 at the time limit on a machine of any speed)")
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch CPU threads (1 leaves the cores to the env workers)")
     p.add_argument("--device", default="cpu", help="torch device")
@@ -173,6 +177,30 @@ class WallTimeLimit(BaseCallback):
         return not self.reached
 
 
+class BudgetPPO(PPO):
+    """PPO whose schedules progress with the wall-time budget too (``--schedule-progress budget``).
+
+    SB3 advances ``_current_progress_remaining`` by steps only; a time-limited run on a shared
+    machine then stops with its ``lin_`` learning rate still high. Here the progress is the larger
+    of the step fraction and the elapsed fraction of ``budget_s``. A plain ``PPO`` loads the saved
+    model (the budget is not saved)."""
+
+    budget_s: float | None = None
+    budget_start: float = 0.0
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "budget_s", "budget_start"]
+
+    def start_budget(self, seconds: float) -> None:
+        self.budget_s, self.budget_start = seconds, time.perf_counter()
+
+    def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
+        super()._update_current_progress_remaining(num_timesteps, total_timesteps)
+        if self.budget_s is not None:
+            left = 1.0 - (time.perf_counter() - self.budget_start) / self.budget_s
+            self._current_progress_remaining = max(0.0, min(self._current_progress_remaining, left))
+
+
 def _versions() -> dict[str, str]:
     import gymnasium
     import stable_baselines3
@@ -241,6 +269,9 @@ def train(argv: list[str] | None = None) -> Path:
     _positive("--save-freq", args.save_freq, 0)
     _positive("--eval-episodes", args.eval_episodes)  # None: default, resolved in _setup_run
     _positive("--torch-threads", args.torch_threads)
+    if args.schedule_progress == "budget" and (args.time_limit is None or args.resume):
+        raise ValueError("--schedule-progress budget needs --time-limit (the budget) and a new run, not --resume "
+                         f"(got --time-limit {args.time_limit}, --resume {args.resume})")
 
     import torch
 
@@ -307,7 +338,7 @@ def train(argv: list[str] | None = None) -> Path:
                          tensorboard_log=str(run / "tb"), verbose=args.verbose)
         remaining = max(0, total - model.num_timesteps)
     else:
-        model = PPO(script["policy"], venv, seed=args.seed, device=args.device, verbose=args.verbose,
+        model = BudgetPPO(script["policy"], venv, seed=args.seed, device=args.device, verbose=args.verbose,
                     tensorboard_log=str(run / "tb"), **ppo_kwargs)
         if init_model is not None:
             old = PPO.load(str(init_model), device=args.device)
@@ -359,6 +390,8 @@ def train(argv: list[str] | None = None) -> Path:
         limit = WallTimeLimit(args.time_limit)
         callbacks.append(limit)
 
+    if args.schedule_progress == "budget":
+        model.start_budget(60.0 * args.time_limit)
     print(f"training PPO on {env_id} {env_kwargs or ''} for {remaining} steps, {n_envs} envs ({args.vec}) → {run}")
     start_steps, t0 = model.num_timesteps, time.perf_counter()
     interrupted = False

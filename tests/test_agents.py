@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from stable_baselines3 import PPO
+
 from agents import common, evaluate, plot_curves, reward_audit, train_ppo
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -94,6 +96,22 @@ def test_bad_flags_give_clear_errors(tmp_path):
         common.make_vec_env("Pendulum-v1", 2, vec="nope")
     with pytest.raises(ValueError, match="not a run directory"):
         common.resolve_run(tmp_path)
+
+
+def test_schedule_progress_budget_decays_the_learning_rate_to_the_time_limit(tmp_path):
+    """A lin_ learning rate under --time-limit: by steps it barely moves (the step budget is far),
+    by budget it ends near 0 (the time budget is spent). The last rate is in the saved optimizer."""
+    last = {}
+    for mode in ("steps", "budget"):
+        run = train_ppo.train(["--env", "Pendulum-v1", "--n-envs", "2", "--vec", "dummy", "--total-timesteps", "10000000",
+                               "--params", "n_steps=64", "batch_size=64", "n_epochs=1", "learning_rate=lin_1e-3",
+                               "--time-limit", "0.05", "--schedule-progress", mode, "--eval-freq", "0",
+                               "--save-freq", "0", "--log-dir", str(tmp_path), "--run-name", mode, "--no-progress-bar"])
+        last[mode] = PPO.load(run / "model.zip").policy.optimizer.param_groups[0]["lr"]
+    assert last["steps"] > 0.99e-3
+    assert last["budget"] < 0.25e-3
+    with pytest.raises(ValueError, match="--schedule-progress budget needs --time-limit"):
+        train_ppo.train(["--env", "Pendulum-v1", "--schedule-progress", "budget", "--log-dir", str(tmp_path)])
 
 
 @pytest.fixture(scope="module")

@@ -239,6 +239,16 @@ def test_train_on_train_scenes_evaluate_on_held_out_ones(tmp_path):
     with pytest.raises(ValueError, match="--env-kwargs .*observation"):  # not what the policy sees
         evaluate.evaluate([str(run), "--variations", "test", "--episodes", "1", "--baselines",
                            "--env-kwargs", "observe_velocities=true"])
+    # Its best_model.zip was picked on the test scenes (--eval-env-kwargs variations=test): scoring it
+    # there is refused, on the train scenes it is fine.
+    with pytest.raises(ValueError, match="--model best: .*test scenes"):
+        evaluate.evaluate([str(run), "--variations", "train", "test", "--model", "best", "--episodes", "1",
+                           "--baselines"])
+    with pytest.raises(ValueError, match="--model best: .*test scenes"):
+        evaluate.evaluate([str(run), "--model", "best", "--env-kwargs", "variations=test", "--episodes", "1",
+                           "--baselines"])
+    best = evaluate.evaluate([str(run), "--variations", "train", "--model", "best", "--episodes", "1", "--baselines"])
+    assert best["policies"]["PPO var [train]"]["summary"]["episodes"] == 1
     assert plot_curves.main([str(run), "--with-train", "--out", str(tmp_path / "c.png")]) == 0
     assert enjoy.main([str(run), "--variations", "test", "--variation-ids", "0", "1", "--every", "50",
                        "--env-kwargs", "substep_safety=0.4", "--out", str(tmp_path / "p.gif")]) == 0
