@@ -339,7 +339,7 @@ def train(argv: list[str] | None = None) -> Path:
         remaining = max(0, total - model.num_timesteps)
     else:
         model = BudgetPPO(script["policy"], venv, seed=args.seed, device=args.device, verbose=args.verbose,
-                    tensorboard_log=str(run / "tb"), **ppo_kwargs)
+                          tensorboard_log=str(run / "tb"), **ppo_kwargs)
         if init_model is not None:
             old = PPO.load(str(init_model), device=args.device)
             if old.observation_space != model.observation_space or old.action_space != model.action_space:
