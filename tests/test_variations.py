@@ -104,6 +104,53 @@ def test_cache_is_used_warm_and_rebuilt_when_stale_or_corrupt(tmp_path):
     assert len(list(tmp_path.glob("variations-test-*.npz"))) == 2
 
 
+def test_prune_cache_deletes_only_files_this_code_cannot_use(tmp_path, monkeypatch, capsys):
+    """Kept: files written by this code (any scene), unrelated files, young .tmp files. Deleted:
+    files stamped by other code or versions, unstamped (older) files, unreadable or corrupt ones,
+    and .tmp files an interrupted write left behind."""
+    import json
+    import os
+    import time
+
+    from cloth_env import cache as cache_cli
+
+    arrays = {"target": np.arange(12.0).reshape(2, 2, 3)}
+    current = [tmp_path / f"variations-{s}-2-{s * 3}.npz" for s in ("train", "test")]
+    for p in current:
+        V._write(p, "any-key", arrays)
+    other = {**V._made_by(), "source": "0" * 64}
+    stale = {"other-code": json.dumps({"key": "k", "checksum": V._checksum(arrays), "made_by": other}),
+             "unstamped": json.dumps({"key": "k", "checksum": V._checksum(arrays)})}
+    for name, meta in stale.items():
+        np.savez(tmp_path / f"variations-test-2-{name}.npz", __meta__=np.array(meta), **arrays)
+    (tmp_path / "variations-test-2-garbage.npz").write_bytes(b"not a zip")
+    bad = {"target": arrays["target"] + 1}  # stamped by this code, but the checksum is the old arrays'
+    meta = json.dumps({"key": "k", "checksum": V._checksum(arrays), "made_by": V._made_by()})
+    np.savez(tmp_path / "variations-test-2-corrupt.npz", __meta__=np.array(meta), **bad)
+    old_tmp = tmp_path / "variations-test-2-x.npzab12.tmp"
+    young_tmp = tmp_path / "variations-test-2-y.npzcd34.tmp"
+    for p in (old_tmp, young_tmp):
+        p.write_bytes(b"partial")
+    os.utime(old_tmp, (time.time() - 7200,) * 2)
+    (tmp_path / "notes.txt").write_text("mine")
+    doomed = sorted([tmp_path / f"variations-test-2-{n}.npz" for n in (*stale, "garbage", "corrupt")] + [old_tmp])
+
+    assert sorted(V.prune_cache(dry_run=True)) == doomed
+    assert all(p.exists() for p in doomed)  # a dry run deletes nothing
+    assert cache_cli.main(["--prune", "--dry-run"]) == 0
+    assert "4 of 6 cache file(s) stale, 2 kept; 1 leftover .tmp" in capsys.readouterr().out
+    assert sorted(V.prune_cache()) == doomed
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [*(p.name for p in current), young_tmp.name, "notes.txt"])
+    assert V.prune_cache() == []
+    with pytest.raises((TypeError, ValueError), match="dry_run"):
+        V.prune_cache(dry_run="yes")
+    with pytest.raises(SystemExit):
+        cache_cli.main(["--dry-run"])
+    # A file this code wrote is one load_variations reads back (the stamp does not break the key).
+    assert V._read(current[0], "any-key") is not None
+
+
 def test_cache_key_covers_the_code_the_targets_come_from(monkeypatch):
     """An edit to the simulator, the task or its compiled metrics (they decide which candidates are
     kept) is another cache key; the env's observation code is not part of it."""

@@ -20,7 +20,8 @@ The cache lives in ``$CLOTH_ENV_CACHE`` or else ``$XDG_CACHE_HOME/cloth-env`` (`
 key hashes everything the arrays depend on: the base configuration, the space, the split, its
 size and seed, the substeps, the source of the simulator and task code, and the NumPy/Numba
 versions. A file with another key, a failed checksum or an unreadable file is rebuilt (with a
-warning), never used.
+warning), never used. :func:`prune_cache` (``python -m cloth_env.cache --prune``) deletes the
+files this code can never use again.
 """
 
 from __future__ import annotations
@@ -448,7 +449,7 @@ def _read(path: Path, key: str) -> dict | None:
 
 def _write(path: Path, key: str, arrays: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    meta = json.dumps({"key": key, "checksum": _checksum(arrays)})
+    meta = json.dumps({"key": key, "checksum": _checksum(arrays), "made_by": _made_by()})
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
@@ -457,6 +458,51 @@ def _write(path: Path, key: str, arrays: dict) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _made_by() -> dict:
+    """What a cache file's arrays were made by, apart from the scene: the part of the key that
+    no later configuration can bring back once it changes (see :func:`prune_cache`)."""
+    return {"format": CACHE_FORMAT, "source": _source_hash(), "numpy": np.__version__,
+            "numba": numba.__version__}
+
+
+def prune_cache(dry_run: bool = False) -> list[Path]:
+    """Delete the cache files this code can never use again; return their paths.
+
+    A file is kept only if it is readable, passes its checksum, and was written by this code
+    with these NumPy/Numba versions (its ``made_by`` stamp). A different stamp means its key
+    can no longer match: the key hashes the same stamp. Files of other scenes or settings made
+    by this code are kept, as are unrelated files; leftover ``*.tmp`` files of an interrupted
+    write go too once they are an hour old. ``dry_run=True`` only lists them.
+
+        python -m cloth_env.cache --prune [--dry-run]
+    """
+    dry_run = check.boolean("dry_run", dry_run)
+    d = cache_dir()
+    if not d.is_dir():
+        return []
+    now, stale = _made_by(), []
+    for path in sorted(d.glob("variations-*.npz*")):
+        if path.suffix == ".tmp":
+            if time.time() - path.stat().st_mtime > 3600:  # a younger one may be a write under way
+                stale.append(path)
+            continue
+        if path.suffix != ".npz":
+            continue
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                meta = json.loads(str(f["__meta__"]))
+                ok = (meta.get("made_by") == now
+                      and meta.get("checksum") == _checksum({k: f[k] for k in f.files if k != "__meta__"}))
+        except Exception:  # noqa: BLE001 (unreadable: never usable)
+            ok = False
+        if not ok:
+            stale.append(path)
+    if not dry_run:
+        for path in stale:
+            path.unlink(missing_ok=True)
+    return stale
 
 
 def draw(variations: Variations | None, rng: np.random.Generator, options: dict) -> tuple[int | None, dict]:
@@ -508,3 +554,4 @@ def load_variations(base: TaskConfig, split: str, n: int | None = None,
             _write(path, key, v.arrays)
     _MEMO[memo_key] = v
     return v
+
