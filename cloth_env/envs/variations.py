@@ -403,11 +403,10 @@ def cache_key(base: TaskConfig, space: VariationSpace, split: str, n: int, seed:
               substeps: int) -> str:
     # The variations are generated in float64 whatever the env's kernel precision (``dtype``).
     base_dict = {k: v for k, v in base.to_dict().items() if k != "dtype"}
-    spec = {"format": CACHE_FORMAT, "base": base_dict, "space": dataclasses.asdict(space),
+    spec = {"base": base_dict, "space": dataclasses.asdict(space),
             "split": split, "n": n, "seed": seed, "substeps": substeps,
             "max_target_strain": MAX_TARGET_STRAIN, "min_coverage": MIN_COVERAGE,
-            "robust_runs": ROBUST_RUNS, "min_robust_score": MIN_ROBUST_SCORE,
-            "source": _source_hash(), "numpy": np.__version__, "numba": numba.__version__}
+            "robust_runs": ROBUST_RUNS, "min_robust_score": MIN_ROBUST_SCORE, **_made_by()}
     return hashlib.sha256(json.dumps(spec, sort_keys=True, default=list).encode()).hexdigest()
 
 
