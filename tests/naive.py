@@ -225,12 +225,14 @@ def task_evaluate(x, alive, torn_step, torn_total, cfg, reference, springs, rest
     return out
 
 
-def task_observation(x, v, sphere, low, high, time=None, material=None):
+def task_observation(x, v, sphere, low, high, time=None, material=None, target=None):
     """The observation as NumPy concatenates and clips it (task.observation is one compiled pass)."""
     lead = x.shape[:-2]
     parts = [x.reshape(*lead, -1)]
     if v is not None:
         parts.append(v.reshape(*lead, -1))
+    if target is not None:
+        parts.append(np.broadcast_to(target, x.shape).reshape(*lead, -1))
     if sphere is not None:
         parts.append(np.broadcast_to(sphere, (*lead, 4)))
     if material is not None:

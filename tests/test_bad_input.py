@@ -190,6 +190,7 @@ def test_task_config_unknown_keyword():
 BAD_ENV = {
     "render_mode": [(3, T), (True, T), (["human"], T), ("ascii", V), ("rgb_array_list", V)],
     "observe_velocities": _flag(),
+    "observe_target": _flag(),
     "observe_sphere": _flag(none_ok=True),  # None: True with variations, else False
     "terminate_on_success": _flag(),
     "horizon": _count(1, 1_000_000, none_ok=True),
@@ -214,7 +215,7 @@ BAD_ENV = {
     "obs_frame": [(3, T), (None, T), (["sphere"], T), ("cloth", V), ("Sphere", V)],
 }
 # No range: True or False; a VariationSpace (which checks its own fields).
-ENV_FLAGS = {"observe_velocities", "observe_sphere", "terminate_on_success", "variation_space"}
+ENV_FLAGS = {"observe_velocities", "observe_target", "observe_sphere", "terminate_on_success", "variation_space"}
 ENV_CASES = _expand(BAD_ENV)
 
 

@@ -187,17 +187,19 @@ def test_observation_equals_numpy_concatenate_and_clip(lead):
     x = rng.normal(0, 2, (*lead, 9, 3))
     v = rng.normal(0, 80, (*lead, 9, 3))
     x.flat[3] = np.nan  # NaN stays NaN, as np.clip
-    for parts in range(32):  # every combination of the optional parts, shared or per-cloth rows
+    for parts in range(128):  # every combination of the optional parts, shared or per-cloth rows
         vel = v if parts & 1 else None
         sphere = (rng.normal(0, 1, (*lead, 4)) if parts & 8 else rng.normal(0, 1, 4)) if parts & 2 else None
         material = rng.normal(0, 1, 10) if parts & 4 else None
         time = rng.uniform(-0.5, 1.5, lead) if parts & 16 else None
-        width = 27 * (1 if vel is None else 2) + 4 * (sphere is not None) + 10 * (material is not None) \
-            + (time is not None)
+        target = (rng.normal(0, 2, (*lead, 9, 3)) if parts & 64 else rng.normal(0, 2, (9, 3))) \
+            if parts & 32 else None
+        width = 27 * (1 + (vel is not None) + (target is not None)) + 4 * (sphere is not None) \
+            + 10 * (material is not None) + (time is not None)
         low = rng.uniform(-2, -0.5, width).astype(np.float32)
         high = rng.uniform(0.5, 2, width).astype(np.float32)
-        _exact(task.observation(x, vel, sphere, low, high, time, material),
-               naive.task_observation(x, vel, sphere, low, high, time, material), f"parts {parts}")
+        _exact(task.observation(x, vel, sphere, low, high, time, material, target),
+               naive.task_observation(x, vel, sphere, low, high, time, material, target), f"parts {parts}")
     with pytest.raises(ValueError, match="low and high"):
         task.observation(x, None, None, low[:3], high[:3])
 

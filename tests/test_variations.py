@@ -218,12 +218,39 @@ def test_sphere_frame_observes_positions_from_the_sphere_centre():
     assert lo[0] < hi[0] and lo[2] == hi[2] and np.array_equal(lo[n3:], hi[n3:])  # x shifted, z and extras not
 
 
+@pytest.mark.parametrize("frame", ["world", "sphere"])
+def test_observe_target_observes_each_scenes_target_drape(frame):
+    """observe_target=True: the scene's target drape after the positions and velocities, in the
+    positions' frame; the extras (sphere, time) follow it; the space holds it in every scene."""
+    kw = dict(variations="test", num_variations=N, observe_velocities=True, obs_frame=frame)
+    env = gym.make("ClothDrag-v1", observe_target=True, **kw)
+    plain = gym.make("ClothDrag-v1", **kw)
+    u = env.unwrapped
+    n3 = 3 * u.cfg.n_particles
+    assert env.observation_space.shape == (plain.observation_space.shape[0] + n3,)
+    for i in (1, 3):
+        obs, _ = env.reset(seed=i, options={"variation": i})
+        ref, _ = plain.reset(seed=i, options={"variation": i})
+        goal = u.variations.target[i].astype(np.float32)
+        if frame == "sphere":
+            goal[:, :2] -= u.variations.sphere_center[i, :2].astype(np.float32)
+        np.testing.assert_array_equal(obs[2 * n3:3 * n3], goal.ravel())
+        np.testing.assert_array_equal(np.delete(obs, np.s_[2 * n3:3 * n3]), ref)
+        assert env.observation_space.contains(obs)
+        assert not np.array_equal(u.variations.target[i], u.variations.target[0])
+    assert u._extras == 3 * n3  # image_state="extras" starts after the target block
+    with pytest.raises(TypeError, match="observe_target"):
+        gym.make("ClothDrag-v1", observe_target="yes")
+
+
 FAST = dict(substep_bound="spectral", substep_safety=0.9, dtype="float32")
 
 
 @pytest.mark.parametrize("space, extra", [(None, {}), (V.VariationSpace(wind=0.3), {}), (None, FAST),
-                                          (None, {"obs_frame": "sphere"})],
-                         ids=["default", "wind", "fast", "sphere-frame"])  # fast: the set's substeps from the spectral bound
+                                          (None, {"obs_frame": "sphere"}),
+                                          (None, {"obs_frame": "sphere", "observe_target": True,
+                                                  "observe_velocities": True})],
+                         ids=["default", "wind", "fast", "sphere-frame", "target-sphere-frame"])  # fast: the set's substeps from the spectral bound
 def test_native_vector_env_with_variations_equals_sync_vector_env(space, extra):
     n, steps = 4, 6
     kw = dict(variations="train", num_variations=N, variation_space=space, observe_material=True,

@@ -236,10 +236,10 @@ def _clip_into(src, low, high, out, start):
 
 
 @njit
-def observation(x, v, sphere, material, time, low, high, out):
-    """``out[b]`` (float32) = [x[b], v[b], sphere[b], material[b], time[b]] clipped to [low,
-    high]; ``x``, ``v``: (B, 3N) rows; ``sphere``, ``material``: 1 or B rows; ``time`` (B, 1);
-    absent parts are None."""
+def observation(x, v, goal, sphere, material, time, low, high, out):
+    """``out[b]`` (float32) = [x[b], v[b], goal[b], sphere[b], material[b], time[b]] clipped to
+    [low, high]; ``x``, ``v``: (B, 3N) rows; ``goal`` (the target drape), ``sphere``,
+    ``material``: 1 or B rows; ``time`` (B, 1); absent parts are None."""
     for b in range(x.shape[0]):
         k = 0
         _clip_into(x[b], low, high, out[b], k)
@@ -247,6 +247,9 @@ def observation(x, v, sphere, material, time, low, high, out):
         if v is not None:
             _clip_into(v[b], low, high, out[b], k)
             k += v.shape[1]
+        if goal is not None:
+            _clip_into(goal[b if goal.shape[0] > 1 else 0], low, high, out[b], k)
+            k += goal.shape[1]
         if sphere is not None:
             _clip_into(sphere[b if sphere.shape[0] > 1 else 0], low, high, out[b], k)
             k += sphere.shape[1]

@@ -21,14 +21,16 @@ IMAGE_STATES = ("extras", "positions")
 OBS_FRAMES = ("world", "sphere")  # the frame of the observed particle positions
 
 
-def _sphere_frame(obs: np.ndarray, spheres: np.ndarray, n: int) -> np.ndarray:
-    """``obs_frame="sphere"``: particle x, y (the first ``3n`` entries) measured from the sphere
-    centre's x, y, in place. A sphere moved on the ground then moves the drape it asks for by
-    the same offset in world coordinates but not in these, which is what a policy should
-    generalise over. ``spheres`` (..., 4) matches ``obs`` (..., W) float32."""
+def _sphere_frame(obs: np.ndarray, spheres: np.ndarray, n: int, starts=(0,)) -> np.ndarray:
+    """``obs_frame="sphere"``: particle x, y (the ``3n`` entries from each of ``starts``: the
+    positions, and the target drape if observed) measured from the sphere centre's x, y, in
+    place. A sphere moved on the ground then moves the drape it asks for by the same offset in
+    world coordinates but not in these, which is what a policy should generalise over.
+    ``spheres`` (..., 4) matches ``obs`` (..., W) float32."""
     c = np.asarray(spheres, dtype=np.float32)
-    obs[..., 0:3 * n:3] -= c[..., 0:1]
-    obs[..., 1:3 * n:3] -= c[..., 1:2]
+    for s in starts:
+        obs[..., s:s + 3 * n:3] -= c[..., 0:1]
+        obs[..., s + 1:s + 3 * n:3] -= c[..., 1:2]
     return obs
 
 
@@ -99,7 +101,9 @@ class ClothDragEnv(gym.Env):
     | option                  | extra entries | content                    | bounds (clipped) |
     |-------------------------|---------------|----------------------------|------------------|
     | ``observe_velocities``  | rows·cols·3   | particle velocities (m/s)  | ±50 m/s          |
-    | ``observe_sphere``      | 3             | sphere centre (m)          | centre ± 1 mm    |
+    | ``observe_target``      | rows·cols·3   | target drape positions (m) | as the positions |
+    | ``observe_sphere``      | 4             | sphere centre, radius (m)  | ± 2 mm; variations: their range ± 1 mm |
+    | ``observe_material``    | 10            | mass (kg), stiffness and damping scales (3 + 3), sphere and ground μ, pin height (m) | the variations' range ± 1e-3 |
     | ``observe_time``        | 1             | elapsed fraction t / ``horizon`` | [0, 1]     |
 
     With ``obs_mode`` = ``"depth"``, ``"rgb"`` or ``"rgbd"`` the observation is instead a camera
@@ -172,7 +176,8 @@ class ClothDragEnv(gym.Env):
     ``mass``, ``pin_height``, spring ``stiffness``/``damping`` per family, ``sphere_center``,
     ``sphere_radius``, ``friction``, tearing ``max_force``, ``drag``, ``wind``/``gust_std``/
     ``gust_tau``, ``dt``, ``substeps``, ``integrator``, ``substep_bound``, ``substep_safety``,
-    ``dtype``, ``max_handle_speed``, workspace, start noise, reward weights), plus ``observe_velocities``, ``observe_sphere``,
+    ``dtype``, ``max_handle_speed``, workspace, start noise, reward weights), plus ``observe_velocities``,
+    ``observe_target`` (the goal, as in goal-conditioned tasks: each scene's own target drape), ``observe_sphere``,
     ``terminate_on_success``, ``horizon``, ``observe_time``, ``obs_frame`` (``"world"`` or ``"sphere"``), ``render_size`` (W, H pixels) and ``target`` (an (N, 3) array that
     replaces the scripted target drape). ``max_force`` is per spring: a coarser grid has longer
     springs that carry more force at the same cloth tension, so scale it with the grid spacing
@@ -216,7 +221,8 @@ class ClothDragEnv(gym.Env):
       ``reward_mode``/``progress_epsilon`` (reward shaping), ``horizon``/``observe_time``,
       ``ground_friction``, ``max_strain``, ``scripted_plan``/``handle_reach``. With
       ``observe_sphere`` the sphere is now observed as centre and radius (4 values, was 3).
-      ``obs_frame`` (default ``"world"``, unchanged) works with both ids.
+      ``obs_frame`` (default ``"world"``, unchanged) and ``observe_target`` (default off) work
+      with both ids.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
@@ -228,13 +234,15 @@ class ClothDragEnv(gym.Env):
                  variations: str | None = None, num_variations: int | None = None,
                  variation_space: VariationSpace | None = None, observe_material: bool = False,
                  obs_mode: str = "positions", image_size: tuple[int, int] = (64, 64), camera=None,
-                 image_state: str | None = None, obs_frame: str = "world", **kwargs) -> None:
+                 image_state: str | None = None, obs_frame: str = "world", observe_target: bool = False,
+                 **kwargs) -> None:
         check.choice("render_mode", render_mode, self.metadata["render_modes"], none=True)
         self.obs_frame = check.choice("obs_frame", obs_frame, OBS_FRAMES)
         self.cfg = cfg = TaskConfig.from_kwargs(**kwargs)
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / cfg.dt))}
         self.observe_velocities = check.boolean("observe_velocities", observe_velocities)
+        self.observe_target = check.boolean("observe_target", observe_target)
         check.choice("variations", variations, tuple(SPLITS), none=True)
         self.variations = (None if variations is None
                            else load_variations(cfg, variations, num_variations, variation_space))
@@ -278,18 +286,21 @@ class ClothDragEnv(gym.Env):
         self._sphere = np.array([*cfg.sphere_center, cfg.sphere_radius])
 
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        n3 = 3 * m.n_particles  # where the blocks of positions start: the particles', the target's
+        self._position_starts = (0, n3 * (1 + self.observe_velocities)) if self.observe_target else (0,)
         low, high = task.observation_bounds(
             cfg, self.observe_velocities, self.observe_sphere, self.observe_time,
             sphere_bounds=None if var is None else var.sphere_bounds(),
-            material_bounds=var.material_bounds() if self.observe_material else None)
+            material_bounds=var.material_bounds() if self.observe_material else None,
+            with_target=self.observe_target)
         self._obs_low, self._obs_high = low.astype(np.float64), high.astype(np.float64)  # clipped to (world)
         if self.obs_frame == "sphere":  # the space of x, y − sphere centre (1 mm more for float32 rounding)
             c_lo, c_hi = (var.sphere_bounds() if var is not None else (np.asarray(cfg.sphere_center),) * 2)
-            n3 = 3 * m.n_particles
             low, high = low.copy(), high.copy()
-            for j in (0, 1):
-                low[j:n3:3] -= c_hi[j] + 1e-3
-                high[j:n3:3] -= c_lo[j] - 1e-3
+            for s in self._position_starts:
+                for j in (0, 1):
+                    low[s + j:s + n3:3] -= c_hi[j] + 1e-3
+                    high[s + j:s + n3:3] -= c_lo[j] - 1e-3
         self.obs_mode = check.choice("obs_mode", obs_mode, OBS_MODES)
         self.image_state = check.choice("image_state", image_state, IMAGE_STATES, none=True)
         w, h = check.int_vector("image_size", image_size, 2, 8, 1024,
@@ -297,7 +308,7 @@ class ClothDragEnv(gym.Env):
         self.camera = make_camera(camera, w, h)
         self._tri = grid_triangles(m.rows, m.cols)
         self._tri_springs = triangle_springs(m.springs, self._tri)
-        self._extras = 3 * m.n_particles * (2 if self.observe_velocities else 1)  # first non-particle entry
+        self._extras = 3 * m.n_particles * (1 + self.observe_velocities + self.observe_target)  # first non-particle entry
         vector_space = spaces.Box(low, high, dtype=np.float32)
         if self.obs_mode == "positions":
             if self.image_state is not None:
@@ -509,8 +520,10 @@ class ClothDragEnv(gym.Env):
                                self._sphere if self.observe_sphere else None,
                                self._obs_low, self._obs_high,
                                self._steps / self.horizon if self.observe_time else None,
-                               self.variations.material(self._variation) if self.observe_material else None)
-        return obs if self.obs_frame == "world" else _sphere_frame(obs, self._sphere, self.model.n_particles)
+                               self.variations.material(self._variation) if self.observe_material else None,
+                               self.target if self.observe_target else None)
+        return obs if self.obs_frame == "world" else _sphere_frame(obs, self._sphere, self.model.n_particles,
+                                                                   self._position_starts)
 
     def _unstable(self):
         """Non-finite state: end with the last finite observation and metrics, reward 0."""

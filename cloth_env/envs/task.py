@@ -589,10 +589,11 @@ def reward_terms(distance: np.ndarray, torn_step: np.ndarray, cfg: TaskConfig,
 
 def observation(x: np.ndarray, v: np.ndarray | None, sphere: np.ndarray | None,
                 low: np.ndarray, high: np.ndarray, time: np.ndarray | None = None,
-                material: np.ndarray | None = None) -> np.ndarray:
+                material: np.ndarray | None = None, target: np.ndarray | None = None) -> np.ndarray:
     """Flattened float32 observation: positions (row-major particles, xyz), then optionally
-    velocities, the sphere (centre xyz, radius: (4,) or (..., 4)), the material parameters
-    (a scene variation's, (..., 10)) and the elapsed fraction of the episode ``time`` (shape
+    velocities, the target drape (``target``: (N, 3) shared or (..., N, 3) per cloth), the
+    sphere (centre xyz, radius: (4,) or (..., 4)), the material parameters (a scene
+    variation's, (..., 10)) and the elapsed fraction of the episode ``time`` (shape
     ``x.shape[:-2]``); clipped to the space bounds (one compiled pass; the same values as
     ``np.clip`` of the concatenation in float64, cast to float32)."""
     x = np.asarray(x, dtype=np.float64)
@@ -606,25 +607,26 @@ def observation(x: np.ndarray, v: np.ndarray | None, sphere: np.ndarray | None,
                                     else np.broadcast_to(a, (*lead, width)).reshape(-1, width))
 
     vs = None if v is None else np.ascontiguousarray(np.asarray(v, dtype=np.float64)).reshape(k, -1)
+    goal = None if target is None else rows(np.reshape(target, (*np.shape(target)[:-2], -1)), xs.shape[-2] * 3)
     sp = None if sphere is None else rows(sphere, 4)
     mat = None if material is None else rows(material, np.shape(material)[-1])
     tm = None if time is None else np.ascontiguousarray(
         np.broadcast_to(np.asarray(time, dtype=np.float64), lead)).reshape(k, 1)
     xs = xs.reshape(k, -1)
-    width = xs.shape[1] * (1 if vs is None else 2) + (0 if sp is None else 4) \
+    width = xs.shape[1] * (1 + (vs is not None) + (goal is not None)) + (0 if sp is None else 4) \
         + (0 if mat is None else mat.shape[1]) + (0 if tm is None else 1)
     low, high = np.asarray(low, dtype=np.float32), np.asarray(high, dtype=np.float32)
     if low.shape != (width,) or high.shape != (width,):
         raise ValueError(f"low and high must have shape ({width},), got {low.shape} and {high.shape}")
     out = np.empty((k, width), dtype=np.float32)
-    _kernels.observation(xs, vs, sp, mat, tm, low, high, out)
+    _kernels.observation(xs, vs, goal, sp, mat, tm, low, high, out)
     return out.reshape(*lead, width)
 
 
 def observation_bounds(cfg: TaskConfig, with_velocity: bool, with_sphere: bool, with_time: bool = False,
-                       sphere_bounds=None, material_bounds=None):
-    """(low, high) float32: workspace ± OBS_MARGIN for positions (z ≥ -0.01: the ground),
-    ±MAX_OBS_SPEED for velocities; the sphere (centre, radius) within ``sphere_bounds`` (low,
+                       sphere_bounds=None, material_bounds=None, with_target: bool = False):
+    """(low, high) float32: workspace ± OBS_MARGIN for positions and the target drape (z ≥ -0.01:
+    the ground), ±MAX_OBS_SPEED for velocities; the sphere (centre, radius) within ``sphere_bounds`` (low,
     high) of a variation space, else constant; ``material_bounds`` (low, high) if given; time in
     [0, 1]."""
     n = cfg.n_particles
@@ -635,6 +637,9 @@ def observation_bounds(cfg: TaskConfig, with_velocity: bool, with_sphere: bool, 
     if with_velocity:
         low.append(np.full(3 * n, -MAX_OBS_SPEED))
         high.append(np.full(3 * n, MAX_OBS_SPEED))
+    if with_target:
+        low.append(np.tile(lo, n))
+        high.append(np.tile(hi, n))
     if with_sphere:
         if sphere_bounds is None:
             c = np.array([*cfg.sphere_center, cfg.sphere_radius])

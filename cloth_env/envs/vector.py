@@ -63,7 +63,7 @@ class ClothDragVectorEnv(VectorEnv):
         **kwargs: as :class:`~cloth_env.envs.cloth_drag.ClothDragEnv` (``observe_velocities``,
             ``observe_sphere``, ``terminate_on_success``, ``horizon``, ``observe_time``,
             ``render_size``, ``target``, ``variations``, ``num_variations``, ``variation_space``,
-            ``observe_material``, ``obs_mode``, ``obs_frame`` and every field of :class:`~cloth_env.envs.task.TaskConfig`),
+            ``observe_material``, ``observe_target``, ``obs_mode``, ``obs_frame`` and every field of :class:`~cloth_env.envs.task.TaskConfig`),
             the same for every sub-env; with variations each sub-env draws its own scenes.
     """
 
@@ -75,7 +75,7 @@ class ClothDragVectorEnv(VectorEnv):
                  variations: str | None = None, num_variations: int | None = None,
                  variation_space=None, observe_material: bool = False, obs_mode: str = "positions",
                  image_size: tuple[int, int] = (64, 64), camera=None, image_state: str | None = None,
-                 obs_frame: str = "world", **kwargs) -> None:
+                 obs_frame: str = "world", observe_target: bool = False, **kwargs) -> None:
         self.num_envs = b = check.integer("num_envs", num_envs, 1, 65_536)
         if max_episode_steps is None:
             spec = registry.get(ENV_ID)
@@ -92,7 +92,7 @@ class ClothDragVectorEnv(VectorEnv):
                                          num_variations=num_variations, variation_space=variation_space,
                                          observe_material=observe_material, obs_mode=obs_mode,
                                          image_size=image_size, camera=camera, image_state=image_state,
-                                         obs_frame=obs_frame, **kwargs)
+                                         obs_frame=obs_frame, observe_target=observe_target, **kwargs)
         self.cfg, self.scene, self.model, self.target = twin.cfg, twin.scene, twin.model, twin.target
         self.render_mode = render_mode
         self.metadata = {**twin.metadata, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -414,8 +414,10 @@ class ClothDragVectorEnv(VectorEnv):
                                self._spheres if self._observe_sphere else None,
                                self._obs_low, self._obs_high,
                                self._steps / self.horizon if self._time else None,
-                               self.variations.material(self._variation) if self._material else None)
-        return obs if self._twin.obs_frame == "world" else _sphere_frame(obs, self._spheres, self.model.n_particles)
+                               self.variations.material(self._variation) if self._material else None,
+                               self._targets if self._twin.observe_target else None)
+        return obs if self._twin.obs_frame == "world" else _sphere_frame(obs, self._spheres, self.model.n_particles,
+                                                                         self._twin._position_starts)
 
     def _evaluate(self, torn: np.ndarray, prev_distance: np.ndarray | None = None) -> dict[str, np.ndarray]:
         self._centers[...] = self._spheres[:, :3]
