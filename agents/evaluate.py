@@ -376,7 +376,7 @@ def _evaluate_splits(args, argv, report) -> dict[str, Any]:
     for path, run, config in zip(args.runs, runs, configs):
         model, stats = common.model_and_stats(path, args.model)
         policies[f"PPO {run.name}"] = (lambda m, st, fs: lambda e, s: ppo_policy(
-            m, st, env_id, {**base_kwargs, "variations": "train"}, deterministic=not args.stochastic,
+            m, st, env_id, {**base_kwargs, **first}, deterministic=not args.stochastic,
             frame_stack=fs))(model, stats, run_frame_stack(config))
     policies.update(baseline_policies(args.baselines))
     results: dict[str, Any] = {"env": env_id, "env_kwargs": base_kwargs, "splits": {}, "policies": {}}

@@ -279,7 +279,7 @@ def test_native_vector_env_with_variations_equals_sync_vector_env(space, extra):
     sync.close()
 
 
-def test_train_on_train_scenes_evaluate_on_held_out_ones(tmp_path):
+def test_train_on_train_scenes_evaluate_on_held_out_ones(tmp_path, monkeypatch):
     """train_ppo on the training scenes with held-out and train evaluation curves, then
     evaluate --variations train test (table with the generalisation gap), plot and GIF."""
     import json
@@ -304,8 +304,12 @@ def test_train_on_train_scenes_evaluate_on_held_out_ones(tmp_path):
     assert again["gap"] == out["gap"] and "Generalisation gap" in (tmp_path / "e.md").read_text()
     # --env-kwargs with a run replaces the run's own arguments (a policy trained at one physics
     # setting, evaluated at another); the rest of the run's arguments stay
+    import cloth_env.envs.cloth_drag as cd
+    loaded, load = [], cd.load_variations
+    monkeypatch.setattr(cd, "load_variations", lambda cfg, split, *a: loaded.append(split) or load(cfg, split, *a))
     other = evaluate.evaluate([str(run), "--variations", "test", "--episodes", "1", "--baselines",
                                "--env-kwargs", "substep_safety=0.4"])
+    assert set(loaded) == {"test"}  # a new setting's train set is not generated to score the test set
     assert other["env_kwargs"] == {"variations": "train", "num_variations": N, "substep_safety": 0.4}
     same_scene = [r["policies"]["PPO var [test]"]["episodes"][0] for r in (out, other)]  # seed 1000, variation 0
     assert same_scene[0]["seed"] == same_scene[1]["seed"] and same_scene[0]["variation"] == same_scene[1]["variation"]
