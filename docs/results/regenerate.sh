@@ -63,6 +63,7 @@ run soak_fast_total $W --md $R/soak_fast_totals.md -- python docs/examples/soak_
 run soak_fast32_total $W --md $R/soak_fast32_totals.md -- python docs/examples/soak_totals.py docs/soak/fast32_seed_0.log docs/soak/fast32_seed_1000000.log
 run ppo_px     python -m agents.evaluate --from-json docs/ppo_px_results.json --md $R/ppo_px_results.md
 run ppo_v1n    python -m agents.evaluate --from-json docs/ppo_v1n_results.json --md $R/ppo_v1n_results.md
+run ppo_nf     python -m agents.evaluate --from-json docs/ppo_nf_results.json --md $R/ppo_nf_results.md
 for f in ppo_v1_heldout ppo_v1_fast_heldout ppo_v1_sfkl_heldout ppo_v1_fsk_heldout ppo_v1_fsk_own ppo_v1_fskl_own ppo_v1_fsks_heldout ppo_v1_fsks_own ppo_v1_fskm_heldout ppo_v1_fskm_own ppo_v1_fskmv_heldout ppo_v1_fskmv_own ppo_v1_fskmv32_heldout ppo_v1_fskmv32_own ppo_v1_fskmvt_heldout; do
     run "$f" python -m agents.evaluate --from-json docs/$f.json --md $R/$f.md
 done

@@ -34,33 +34,41 @@ def _cloth_row(rows, b):
     return lambda rows, b: rows
 
 
+# The contact code is written as selects on values computed unconditionally, not as branches:
+# AVX-512 vectorises branches through masks, but on AVX2 LLVM left the branchy version of the
+# particle loop scalar (3–4× the spring-substep cost of the loop without colliders). Every
+# select keeps the branchy code's result bit for bit, so the NumPy references still hold.
 @njit_inline
 def _contact(px, py, pz, vx, vy, vz, nx, ny, nz, phi, mu):
     """Project a particle at signed distance ``phi < 0`` onto the surface with outward normal n,
     remove the inward normal velocity and apply Coulomb friction to the tangential part."""
     zero = lit(px, 0.0)  # constants in the particle's precision (float32 kernels stay float32)
+    one = lit(px, 1.0)
     px -= phi * nx
     py -= phi * ny
     pz -= phi * nz
     vn = vx * nx + vy * ny + vz * nz
-    if vn < zero:
-        vx -= vn * nx
-        vy -= vn * ny
-        vz -= vn * nz
-        if mu < zero:
-            vx = zero
-            vy = zero
-            vz = zero
-        else:
-            vt = math.sqrt(vx * vx + vy * vy + vz * vz)
-            if vt > zero:
-                scale = lit(px, 1.0) - mu * (-vn) / vt
-                if scale < zero:
-                    scale = zero
-                vx *= scale
-                vy *= scale
-                vz *= scale
-    return px, py, pz, vx, vy, vz
+    inward = vn < zero
+    tx = vx - vn * nx
+    ty = vy - vn * ny
+    tz = vz - vn * nz
+    vt = math.sqrt(tx * tx + ty * ty + tz * tz)
+    scale = one - mu * (-vn) / vt  # (vt = 0: not used, see below)
+    scale = zero if scale < zero else scale
+    slides = vt > zero
+    stick = mu < zero
+    # inward: stick → 0; sliding → t·scale; at rest tangentially → t.
+    wx = zero if stick else (tx * scale if slides else tx)
+    wy = zero if stick else (ty * scale if slides else ty)
+    wz = zero if stick else (tz * scale if slides else tz)
+    return (px, py, pz, wx if inward else vx, wy if inward else vy, wz if inward else vz)
+
+
+@njit_inline
+def _select(hit, a, b):
+    """``a`` where ``hit`` else ``b``, for the 6-tuples (x, y, z, vx, vy, vz)."""
+    return (a[0] if hit else b[0], a[1] if hit else b[1], a[2] if hit else b[2],
+            a[3] if hit else b[3], a[4] if hit else b[4], a[5] if hit else b[5])
 
 
 @njit_inline
@@ -70,17 +78,12 @@ def _round(px, py, pz, vx, vy, vz, cx, cy, cz, r, mu):
     dy = py - cy
     dz = pz - cz
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if d < r:
-        if d > lit(d, 1e-12):
-            nx = dx / d
-            ny = dy / d
-            nz = dz / d
-        else:
-            nx = lit(d, 0.0)
-            ny = lit(d, 0.0)
-            nz = lit(d, 1.0)
-        return _contact(px, py, pz, vx, vy, vz, nx, ny, nz, d - r, mu)
-    return px, py, pz, vx, vy, vz
+    apart = d > lit(d, 1e-12)
+    nx = dx / d if apart else lit(d, 0.0)
+    ny = dy / d if apart else lit(d, 0.0)
+    nz = dz / d if apart else lit(d, 1.0)
+    hit = _contact(px, py, pz, vx, vy, vz, nx, ny, nz, d - r, mu)
+    return _select(d < r, hit, (px, py, pz, vx, vy, vz))
 
 
 @njit_inline
@@ -90,9 +93,8 @@ def plane_contact(px, py, pz, vx, vy, vz, row):
     ny = row[1]
     nz = row[2]
     phi = nx * px + ny * py + nz * pz - row[3]
-    if phi < lit(phi, 0.0):
-        return _contact(px, py, pz, vx, vy, vz, nx, ny, nz, phi, row[4])
-    return px, py, pz, vx, vy, vz
+    hit = _contact(px, py, pz, vx, vy, vz, nx, ny, nz, phi, row[4])
+    return _select(phi < lit(phi, 0.0), hit, (px, py, pz, vx, vy, vz))
 
 
 @njit_inline
@@ -120,7 +122,8 @@ def capsule_contact(px, py, pz, vx, vy, vz, row):
 
 @njit_inline
 def box_contact(px, py, pz, vx, vy, vz, row):
-    """One axis-aligned box ``[cx cy cz hx hy hz mu]``."""
+    """One axis-aligned box ``[cx cy cz hx hy hz mu]``: a particle inside leaves through the
+    nearest face (ties: x before y before z)."""
     qx = px - row[0]
     qy = py - row[1]
     qz = pz - row[2]
@@ -129,22 +132,16 @@ def box_contact(px, py, pz, vx, vy, vz, row):
     ez = row[5] - abs(qz)
     zero = lit(ex, 0.0)
     one = lit(ex, 1.0)
-    if ex > zero and ey > zero and ez > zero:
-        # Leave through the nearest face.
-        nx = zero
-        ny = zero
-        nz = zero
-        if ex <= ey and ex <= ez:
-            nx = one if qx >= zero else -one
-            e = ex
-        elif ey <= ez:
-            ny = one if qy >= zero else -one
-            e = ey
-        else:
-            nz = one if qz >= zero else -one
-            e = ez
-        return _contact(px, py, pz, vx, vy, vz, nx, ny, nz, -e, row[6])
-    return px, py, pz, vx, vy, vz
+    inside = (ex > zero) & (ey > zero) & (ez > zero)  # `&`, not `and`: no branches
+    fx = (ex <= ey) & (ex <= ez)
+    fy = (not fx) & (ey <= ez)
+    fz = not (fx | fy)
+    nx = (one if qx >= zero else -one) if fx else zero
+    ny = (one if qy >= zero else -one) if fy else zero
+    nz = (one if qz >= zero else -one) if fz else zero
+    e = ex if fx else (ey if fy else ez)
+    hit = _contact(px, py, pz, vx, vy, vz, nx, ny, nz, -e, row[6])
+    return _select(inside, hit, (px, py, pz, vx, vy, vz))
 
 
 @njit_inline
