@@ -1,7 +1,7 @@
 """ClothDrag-v1 and scene variations: reachable targets, train/test splits, cache, vector env.
 
-Small variation sets (``num_variations`` 6–8) keep this cheap; the cache goes to a temporary
-directory (``CLOTH_ENV_CACHE``), so the tests never touch the user's cache.
+Small variation sets (``num_variations`` 6–8) keep this cheap; the cache goes to temporary
+directories (``CLOTH_ENV_CACHE``), so the tests never touch the user's cache.
 """
 
 from __future__ import annotations
@@ -24,9 +24,23 @@ BASE = TaskConfig(**{k: v for k, v in V1_KWARGS.items() if k not in ("horizon", 
 N = 6
 
 
+# Tests of the cache itself start from an empty directory of their own.
+OWN_CACHE = {"test_cache_is_used_warm_and_rebuilt_when_stale_or_corrupt",
+             "test_prune_cache_deletes_only_files_this_code_cannot_use"}
+
+
+@pytest.fixture(scope="module")
+def _shared_cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("variations-cache")
+
+
 @pytest.fixture(autouse=True)
-def _cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("CLOTH_ENV_CACHE", str(tmp_path))
+def _cache(request, tmp_path, monkeypatch, _shared_cache):
+    """The other tests share one directory, so each small set is generated once per module
+    instead of once per test (≈ 20–40 s each). Sharing cannot hand a test the wrong set: a file
+    is keyed by everything its set depends on, and a stale or corrupt one is rebuilt."""
+    own = request.node.originalname in OWN_CACHE
+    monkeypatch.setenv("CLOTH_ENV_CACHE", str(tmp_path if own else _shared_cache))
     V._MEMO.clear()
     yield
     V._MEMO.clear()
