@@ -45,6 +45,7 @@ run cases_fast python -m cloth_env.bench.stability --cases-only --bound spectral
 run cases_s10  python -m cloth_env.bench.stability --cases-only --bound spectral --safety 1.0 --integrators semi_implicit verlet rk4 explicit_euler --out /tmp/stab --md $R/stability_cases_s10.md
 # Doc examples: the page shows the script (snippet) and this output.
 W="python -m cloth_env.bench._report"
+run stage_cost $W --md $R/stage_cost.md -- python docs/examples/stage_cost.py
 run drape_shift $W --md $R/drape_shift.md -- python docs/examples/drape_shift.py
 run target_predictability $W --md $R/target_predictability.md -- python docs/examples/target_predictability.py
 run ex_sim     $W --md $R/simulator_quickstart.md --code -- python docs/examples/simulator_quickstart.py
