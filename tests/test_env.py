@@ -58,11 +58,11 @@ def test_registration_and_spec():
     ("ClothDrag-v1", {}),
     ("ClothDrag-v1", {"variations": "test", "num_variations": 4, "observe_material": True}),
 ], ids=["v0", "v0-options", "v1", "v1-variations"])
-def test_gymnasium_and_sb3_checkers_no_warnings(env_id, kw, tmp_path, monkeypatch):
+def test_gymnasium_and_sb3_checkers_no_warnings(env_id, kw, variations_cache, monkeypatch):
     from gymnasium.utils.env_checker import check_env as gym_check
     from stable_baselines3.common.env_checker import check_env as sb3_check
 
-    monkeypatch.setenv("CLOTH_ENV_CACHE", str(tmp_path))
+    monkeypatch.setenv("CLOTH_ENV_CACHE", str(variations_cache))
     with warnings.catch_warnings():  # gymnasium's hint that v1 exists is the one expected warning
         warnings.filterwarnings("ignore", message=".*out of date", category=DeprecationWarning)
         envs = gym.make(env_id, **kw), gym.make(env_id, **kw)

@@ -18,8 +18,8 @@ SMALL = dict(rows=6, cols=6, max_force=4.5)
 
 
 @pytest.fixture(autouse=True)
-def _cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("CLOTH_ENV_CACHE", str(tmp_path))
+def _cache(variations_cache, monkeypatch):
+    monkeypatch.setenv("CLOTH_ENV_CACHE", str(variations_cache))
 
 
 @pytest.mark.parametrize("mode,state,shape", [

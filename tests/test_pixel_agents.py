@@ -18,8 +18,8 @@ ENV = {"obs_mode": "depth", "image_size": [64, 64], "rows": 6, "cols": 6, "horiz
 
 
 @pytest.fixture(autouse=True)
-def _cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("CLOTH_ENV_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
+def _cache(variations_cache, monkeypatch):
+    monkeypatch.setenv("CLOTH_ENV_CACHE", str(variations_cache))
 
 
 def _write_entry(path, **entry):

@@ -21,7 +21,7 @@ from cloth_env.envs.task import TaskConfig
 from agents.baselines import ScriptedPolicy, run_episode
 
 BASE = TaskConfig(**{k: v for k, v in V1_KWARGS.items() if k not in ("horizon", "observe_time")})
-N = 6
+N = 4  # variations 0-3; one batch of 16 candidates yields them (6 took two)
 
 
 # Tests of the cache itself start from an empty directory of their own.
@@ -29,18 +29,11 @@ OWN_CACHE = {"test_cache_is_used_warm_and_rebuilt_when_stale_or_corrupt",
              "test_prune_cache_deletes_only_files_this_code_cannot_use"}
 
 
-@pytest.fixture(scope="module")
-def _shared_cache(tmp_path_factory):
-    return tmp_path_factory.mktemp("variations-cache")
-
-
 @pytest.fixture(autouse=True)
-def _cache(request, tmp_path, monkeypatch, _shared_cache):
-    """The other tests share one directory, so each small set is generated once per module
-    instead of once per test (≈ 20–40 s each). Sharing cannot hand a test the wrong set: a file
-    is keyed by everything its set depends on, and a stale or corrupt one is rebuilt."""
+def _cache(request, tmp_path, monkeypatch, variations_cache):
+    """The other tests share the run's directory (conftest's ``variations_cache``)."""
     own = request.node.originalname in OWN_CACHE
-    monkeypatch.setenv("CLOTH_ENV_CACHE", str(tmp_path if own else _shared_cache))
+    monkeypatch.setenv("CLOTH_ENV_CACHE", str(tmp_path if own else variations_cache))
     V._MEMO.clear()
     yield
     V._MEMO.clear()
@@ -89,7 +82,7 @@ def test_variation_sets_are_valid_disjoint_and_deterministic():
     np.testing.assert_array_equal(again.target, train.target)
 
 
-def test_cache_is_used_warm_and_rebuilt_when_stale_or_corrupt(tmp_path):
+def test_cache_is_used_warm_and_rebuilt_when_stale_or_corrupt(tmp_path, monkeypatch):
     first = V.load_variations(BASE, "test", N)
     files = list(tmp_path.glob("variations-test-*.npz"))
     assert len(files) == 1 and first.generation_time is not None
@@ -97,25 +90,36 @@ def test_cache_is_used_warm_and_rebuilt_when_stale_or_corrupt(tmp_path):
     warm = V.load_variations(BASE, "test", N)
     assert warm.load_time is not None and warm.generation_time is None
     np.testing.assert_array_equal(warm.target, first.target)
+    # The rebuilds below call generate again; a spy stands in for its simulation (that generating
+    # twice gives the same set is test_variation_sets_are_valid_disjoint_and_deterministic's job).
+    made = []
+    monkeypatch.setattr(V, "generate", lambda base, *a, **k: made.append(base) or first)
+
+    def reload(base=BASE):
+        V._MEMO.clear()
+        return V.load_variations(base, "test", N)
+
     # Corrupt: flip bytes of the payload; the checksum (or the zip reader) must catch it.
     raw = bytearray(files[0].read_bytes())
     raw[len(raw) // 2] ^= 0xFF
     files[0].write_bytes(bytes(raw))
-    V._MEMO.clear()
     with pytest.warns(UserWarning, match="variation cache"):
-        rebuilt = V.load_variations(BASE, "test", N)
-    assert rebuilt.generation_time is not None
-    np.testing.assert_array_equal(rebuilt.target, first.target)
+        reload()
+    assert made == [BASE]
+    again = reload()  # the rebuilt file is read back, not generated a third time
+    assert made == [BASE] and again.load_time is not None
+    np.testing.assert_array_equal(again.target, first.target)
     # Stale: a file under this key whose stored key differs (e.g. written by other code).
     with np.load(files[0]) as f:
         arrays = {k: f[k] for k in f.files if k != "__meta__"}
     V._write(files[0], "some-other-key", arrays)
-    V._MEMO.clear()
     with pytest.warns(UserWarning, match="stale variation cache"):
-        V.load_variations(BASE, "test", N)
+        reload()
+    assert made == [BASE, BASE] and reload().load_time is not None
     # A changed base configuration is another key, so another file.
-    V.load_variations(dataclasses.replace(BASE, mass=0.105), "test", N)
-    assert len(list(tmp_path.glob("variations-test-*.npz"))) == 2
+    other = dataclasses.replace(BASE, mass=0.105)
+    reload(other)
+    assert made[-1] == other and len(list(tmp_path.glob("variations-test-*.npz"))) == 2
 
 
 def test_prune_cache_deletes_only_files_this_code_cannot_use(tmp_path, monkeypatch, capsys):
