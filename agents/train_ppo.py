@@ -90,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "runs out first, so lin_<x> reaches 0 at the time limit on a machine of any speed)")
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch CPU threads (1 leaves the cores to the env workers)")
+    p.add_argument("--update-threads", type=int, default=None,
+                   help="torch CPU threads during PPO's updates, when the envs are idle (default: "
+                        "--torch-threads); the rollouts keep --torch-threads")
     p.add_argument("--device", default="cpu", help="torch device")
     p.add_argument("--no-progress-bar", action="store_true", help="disable SB3's progress bar")
     p.add_argument("--verbose", type=int, default=0, choices=(0, 1, 2), help="SB3 verbosity")
@@ -113,6 +116,28 @@ class PhaseTimer(BaseCallback):
 
     def _on_rollout_end(self) -> None:
         self.rollout += time.perf_counter() - self._t
+
+    def _on_step(self) -> bool:
+        return True
+
+
+class PhaseThreads(BaseCallback):
+    """torch threads per phase: ``rollout`` while the envs step (they need the cores), ``update``
+    during PPO's gradient epochs (the envs are idle then)."""
+
+    def __init__(self, rollout: int, update: int) -> None:
+        super().__init__()
+        self.threads = {"rollout": rollout, "update": update}
+
+    def _on_rollout_start(self) -> None:
+        import torch
+
+        torch.set_num_threads(self.threads["rollout"])
+
+    def _on_rollout_end(self) -> None:  # SB3 calls PPO.train() right after this
+        import torch
+
+        torch.set_num_threads(self.threads["update"])
 
     def _on_step(self) -> bool:
         return True
@@ -269,6 +294,7 @@ def train(argv: list[str] | None = None) -> Path:
     _positive("--save-freq", args.save_freq, 0)
     _positive("--eval-episodes", args.eval_episodes)  # None: default, resolved in _setup_run
     _positive("--torch-threads", args.torch_threads)
+    _positive("--update-threads", args.update_threads)
     if args.schedule_progress == "budget" and (args.time_limit is None or args.resume):
         raise ValueError("--schedule-progress budget needs --time-limit (the budget) and a new run, not --resume "
                          f"(got --time-limit {args.time_limit}, --resume {args.resume})")
@@ -379,6 +405,8 @@ def train(argv: list[str] | None = None) -> Path:
                 best_model_save_path=None, deterministic=True, verbose=args.verbose))
     timer = PhaseTimer()
     callbacks.append(timer)
+    if args.update_threads is not None and args.update_threads != args.torch_threads:
+        callbacks.append(PhaseThreads(args.torch_threads, args.update_threads))
     if save_freq > 0:
         callbacks.append(CheckpointCallback(save_freq=max(save_freq // n_envs, 1), save_path=str(run / "checkpoints"),
                                             save_vecnormalize=True, verbose=args.verbose))
@@ -401,6 +429,7 @@ def train(argv: list[str] | None = None) -> Path:
     except KeyboardInterrupt:  # keep what was learned; --resume continues from here
         interrupted = True
     wall = time.perf_counter() - t0
+    torch.set_num_threads(args.torch_threads)  # PhaseThreads may have left the update's count
     model.save(run / common.MODEL_FILE)
     if model.get_vec_normalize_env() is not None:  # under VecFrameStack / VecTransposeImage, if any
         model.get_vec_normalize_env().save(str(run / common.VECNORM_FILE))

@@ -98,6 +98,27 @@ def test_bad_flags_give_clear_errors(tmp_path):
         common.resolve_run(tmp_path)
 
 
+def test_update_threads_apply_to_the_updates_only(tmp_path, monkeypatch):
+    """--update-threads: torch uses that many threads in PPO.train and --torch-threads while the
+    envs step (the rollouts and evaluations), and --torch-threads again after training."""
+    import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    seen = {"train": set(), "rollout": set()}
+    train, step_wait = PPO.train, DummyVecEnv.step_wait
+    monkeypatch.setattr(PPO, "train", lambda self: seen["train"].add(torch.get_num_threads()) or train(self))
+    monkeypatch.setattr(DummyVecEnv, "step_wait",
+                        lambda self: seen["rollout"].add(torch.get_num_threads()) or step_wait(self))
+    train_ppo.train(["--env", "Pendulum-v1", "--n-envs", "2", "--vec", "dummy", "--total-timesteps", "256",
+                     "--params", "n_steps=64", "batch_size=64", "n_epochs=1", "--eval-freq", "0", "--save-freq", "0",
+                     "--torch-threads", "1", "--update-threads", "2", "--log-dir", str(tmp_path),
+                     "--run-name", "threads", "--no-progress-bar"])
+    assert seen == {"train": {2}, "rollout": {1}}
+    assert torch.get_num_threads() == 1
+    with pytest.raises(ValueError, match="--update-threads must be >= 1"):
+        train_ppo.train(["--env", "Pendulum-v1", "--update-threads", "0", "--log-dir", str(tmp_path)])
+
+
 def test_schedule_progress_budget_decays_the_learning_rate_to_the_time_limit(tmp_path):
     """A lin_ learning rate under --time-limit: by steps it barely moves (the step budget is far),
     by budget it ends near 0 (the time budget is spent). The last rate is in the saved optimizer."""
