@@ -46,6 +46,7 @@ run cases_s10  python -m cloth_env.bench.stability --cases-only --bound spectral
 # Doc examples: the page shows the script (snippet) and this output.
 W="python -m cloth_env.bench._report"
 run stage_cost $W --md $R/stage_cost.md -- python docs/examples/stage_cost.py
+run drape_basins $W --md $R/drape_basins.md -- python docs/examples/drape_basins.py
 run noise_tears $W --md $R/noise_tears.md -- python docs/examples/noise_tears.py
 run policy_cost $W --md $R/policy_cost_amd.md -- python docs/examples/policy_cost.py
 # These need the local runs (runs/ is not kept): the commands are on the performance and training pages.
