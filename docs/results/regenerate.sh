@@ -54,6 +54,7 @@ run policy_end $W --md $R/policy_end_fast.md -- python docs/examples/policy_end.
 run policy_end_def $W --md $R/policy_end_def.md -- python docs/examples/policy_end.py runs/diag_def0 runs/ppo_nf0 --episodes 20 --env-kwargs substep_bound=gershgorin substep_safety=0.5 dtype=float64
 run eval_curve_nf $W --md $R/eval_curve_nf.md -- python docs/examples/eval_curve.py runs/diag_def0 runs/ppo_nf0 runs/ppo_nf1 --every 2
 run eval_curve_nf_1m $W --md $R/eval_curve_nf_1m.md -- python docs/examples/eval_curve.py runs/ppo_nf0 runs/ppo_nf1 --every 3
+run update_threads_v0 $W --md $R/update_threads_v0_amd.md -- python docs/examples/train_stats.py runs/thr0_a1 runs/thr0_b1 runs/thr0_a2 runs/thr0_b2
 run update_threads $W --md $R/update_threads_amd.md -- python docs/examples/train_stats.py runs/thr_a1 runs/thr_b1 runs/thr_a2 runs/thr_b2
 run drape_shift $W --md $R/drape_shift.md -- python docs/examples/drape_shift.py
 run target_predictability $W --md $R/target_predictability.md -- python docs/examples/target_predictability.py
