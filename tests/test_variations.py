@@ -7,7 +7,6 @@ directories (``CLOTH_ENV_CACHE``), so the tests never touch the user's cache.
 from __future__ import annotations
 
 import dataclasses
-import warnings
 
 import gymnasium as gym
 import numpy as np

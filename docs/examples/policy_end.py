@@ -15,7 +15,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 import cloth_env  # noqa: F401,E402
 from agents.baselines import ScriptedPolicy  # noqa: E402
-from agents.common import load_obs_normalizer, model_and_stats, parse_kwargs, read_run_args, resolve_run  # noqa: E402
+from agents.common import model_and_stats, parse_kwargs, read_run_args, resolve_run  # noqa: E402
+from agents.evaluate import PPOPolicy  # noqa: E402
 
 
 # The v0 recipe's task kwargs, left out of the table's physics column.
@@ -34,22 +35,6 @@ def episode(env, act, seed):
     x = np.asarray(u.state.x, dtype=np.float64).reshape(-1, 3)
     dist = np.linalg.norm(x - u.target, axis=1)
     return info["drape_score"], x[handle], np.asarray(u.target[handle]), dist.mean()
-
-
-class Trained:
-    def __init__(self, run, env_id, kwargs):
-        from stable_baselines3 import PPO
-
-        model, stats = model_and_stats(run)
-        self.model = PPO.load(model, device="cpu")
-        self.norm = load_obs_normalizer(stats, env_id, kwargs)
-
-    def reset(self):
-        pass
-
-    def __call__(self, obs):
-        o = obs[None] if self.norm is None else self.norm.normalize_obs(obs[None])
-        return self.model.predict(o, deterministic=True)[0][0]
 
 
 def main(argv=None):
@@ -79,7 +64,7 @@ def main(argv=None):
         # The plan once per physics, next to the first run played at it.
         players = ([("scripted plan", ScriptedPolicy(env))] if key not in done else [])
         done.add(key)
-        players.append((f"PPO {Path(run).name}", Trained(run, env_id, kwargs)))
+        players.append((f"PPO {Path(run).name}", PPOPolicy(*model_and_stats(run), env_id, kwargs)))
         for label, act in players:
             res = [episode(env, act, 1000 + i) for i in range(args.episodes)]
             score = np.mean([r[0] for r in res])
