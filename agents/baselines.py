@@ -46,6 +46,9 @@ class ScriptedPolicy:
     def __init__(self, env: gym.Env, speed: float | None = None, name: str = "scripted",
                  **plan) -> None:
         self.env = env.unwrapped
+        if getattr(self.env, "action_base", None) is not None:  # the env would add the plan twice
+            raise ValueError(f"ScriptedPolicy needs an env whose action is the whole handle command, got "
+                             f"action_base={self.env.action_base!r}; make the env without action_base")
         self.cfg = self.env.cfg
         self.speed = self.cfg.scripted_speed if speed is None else float(speed)
         self.handle = self.env.model.handle

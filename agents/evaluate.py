@@ -162,6 +162,15 @@ def baseline_policies(names: list[str]) -> dict[str, Callable[[gym.Env, int], Po
     return out
 
 
+RESIDUAL_KEYS = ("action_base", "residual_scale")
+
+
+def baseline_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The env the baselines play: the runs', without residual actions (``action_base``), since a
+    baseline's action is the whole handle command; the scene, physics and seeds stay the same."""
+    return {k: v for k, v in env_kwargs.items() if k not in RESIDUAL_KEYS}
+
+
 def _cell(summary: dict, key: str, percent: bool = False) -> str:
     if key not in summary:
         return "–"
@@ -330,14 +339,17 @@ def evaluate(argv: list[str] | None = None) -> dict[str, Any]:
     if len(summaries) > 1:
         rows.append((f"PPO, mean ± std over {len(summaries)} runs", summarize_runs(summaries)))
         results["policies"]["PPO over runs"] = {"summary": rows[-1][1]}
+    plain = baseline_kwargs(env_kwargs)
+    benv = env if plain == env_kwargs else gym.make(env_id, **plain)
     for name, make in baseline_policies(args.baselines).items():
         if name in reused:
             results["policies"][name] = reused[name]
         else:
-            eps = run_episodes(env, make, seeds)
+            eps = run_episodes(benv, make, seeds)
             results["policies"][name] = {"summary": summarize_episodes(eps), "episodes": eps}
         rows.append((name, results["policies"][name]["summary"]))
     env.close()
+    benv.close()
 
     table = format_table(rows)
     return _finish(args, argv, report, _describe(env_id, env_kwargs, seeds), table, results)
@@ -384,6 +396,8 @@ def _evaluate_splits(args, argv, report) -> dict[str, Any]:
     means: dict[str, dict[str, float]] = {}
     for split in args.variations:
         env = gym.make(env_id, **{**base_kwargs, "variations": split})
+        plain = baseline_kwargs(base_kwargs)
+        benv = env if plain == base_kwargs else gym.make(env_id, **{**plain, "variations": split})
         n = len(env.unwrapped.variations)
         count = args.episodes or n
         seeds = [args.seed + i for i in range(count)]
@@ -398,7 +412,7 @@ def _evaluate_splits(args, argv, report) -> dict[str, Any]:
                     cached["p"] = make(e, s)
                 return cached["p"]
 
-            eps = run_episodes(env, once, seeds, idx)
+            eps = run_episodes(env if name.startswith("PPO") else benv, once, seeds, idx)
             summary = summarize_episodes(eps)
             label = f"{name} [{split}]"
             rows.append((label, summary))
@@ -411,6 +425,7 @@ def _evaluate_splits(args, argv, report) -> dict[str, Any]:
             rows.append((label, summarize_runs(ppo)))
             results["policies"][label] = {"summary": rows[-1][1]}
         env.close()
+        benv.close()
     if {"train", "test"} <= set(args.variations):
         results["gap"] = {k: v["train"] - v["test"] for k, v in means.items()}
     table = format_table(rows) + _gap_line(results.get("gap"))

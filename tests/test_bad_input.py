@@ -213,6 +213,9 @@ BAD_ENV = {
     "camera": [("front", T), (3, T), Bad({"fov": 40}, V), Bad({"fov_y": 0.0}, V, None, "fov_y")],
     "image_state": [(3, T), (True, T), ("all", V), Bad("extras", V, None, "image_state")],  # positions mode
     "obs_frame": [(3, T), (None, T), (["sphere"], T), ("cloth", V), ("Sphere", V)],
+    # residual actions on the scripted plan
+    "action_base": [(3, T), (True, T), (["scripted"], T), ("plan", V), ("Scripted", V)],
+    "residual_scale": [("0.05", T), (None, T), (True, T), (NAN, V), (0.0, V), (-0.05, V), (0.6, V)],
 }
 # No range: True or False; a VariationSpace (which checks its own fields).
 ENV_FLAGS = {"observe_velocities", "observe_target", "observe_sphere", "terminate_on_success", "variation_space"}

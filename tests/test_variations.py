@@ -266,8 +266,9 @@ FAST = dict(substep_bound="spectral", substep_safety=0.9, dtype="float32")
 @pytest.mark.parametrize("space, extra", [(None, {}), (V.VariationSpace(wind=0.3), {}), (None, FAST),
                                           (None, {"obs_frame": "sphere"}),
                                           (None, {"obs_frame": "sphere", "observe_target": True,
-                                                  "observe_velocities": True})],
-                         ids=["default", "wind", "fast", "sphere-frame", "target-sphere-frame"])  # fast: the set's substeps from the spectral bound
+                                                  "observe_velocities": True}),
+                                          (None, {"action_base": "scripted", "residual_scale": 0.04})],
+                         ids=["default", "wind", "fast", "sphere-frame", "target-sphere-frame", "residual"])  # fast: the set's substeps from the spectral bound
 def test_native_vector_env_with_variations_equals_sync_vector_env(space, extra):
     n, steps = 4, 6
     kw = dict(variations="train", num_variations=N, variation_space=space, observe_material=True,

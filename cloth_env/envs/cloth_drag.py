@@ -19,6 +19,7 @@ from .camera import MODES as IMAGE_MODES, Camera, grid_triangles, render_batch, 
 OBS_MODES = ("positions", *IMAGE_MODES)  # positions, depth, rgb, rgbd
 IMAGE_STATES = ("extras", "positions")
 OBS_FRAMES = ("world", "sphere")  # the frame of the observed particle positions
+ACTION_BASES = ("scripted",)  # action_base: the action is a residual on this controller's
 
 
 def _sphere_frame(obs: np.ndarray, spheres: np.ndarray, n: int, starts=(0,)) -> np.ndarray:
@@ -91,6 +92,13 @@ class ClothDragEnv(gym.Env):
     | 0     | handle velocity x | × max_handle_speed (m/s) |
     | 1     | handle velocity y | × max_handle_speed (m/s) |
     | 2     | handle velocity z | × max_handle_speed (m/s) |
+
+    With ``action_base="scripted"`` the action is a *residual* on the scene's scripted plan (the
+    controller that defines the target drape): the plan steers a reference handle that starts at
+    the real one and moves with the plan alone, and the action is the real handle's offset from
+    it after the step, ``residual_scale · clip(action, -1, 1)`` (m, default 0.05), reached as fast
+    as ``max_handle_speed`` allows. The plan runs to its end whatever the residuals do, and zero
+    actions replay it (residual policy learning, Silver et al. 2018; Johannink et al. 2019).
 
     ## Observation Space
     ``Box(float32, (rows·cols·3,))``: particle positions (m), particle ``p = r·cols + c`` (row 0 =
@@ -178,8 +186,9 @@ class ClothDragEnv(gym.Env):
     ``gust_tau``, ``dt``, ``substeps``, ``integrator``, ``substep_bound``, ``substep_safety``,
     ``dtype``, ``max_handle_speed``, workspace, start noise, reward weights), plus ``observe_velocities``,
     ``observe_target`` (the goal, as in goal-conditioned tasks: each scene's own target drape), ``observe_sphere``,
-    ``terminate_on_success``, ``horizon``, ``observe_time``, ``obs_frame`` (``"world"`` or ``"sphere"``), ``render_size`` (W, H pixels) and ``target`` (an (N, 3) array that
-    replaces the scripted target drape). ``max_force`` is per spring: a coarser grid has longer
+    ``terminate_on_success``, ``horizon``, ``observe_time``, ``obs_frame`` (``"world"`` or ``"sphere"``), ``render_size`` (W, H pixels), ``target`` (an (N, 3) array that
+    replaces the scripted target drape), ``action_base`` (None or ``"scripted"``: residual
+    actions, see Action Space) and ``residual_scale`` (m, in (0, 0.5], default 0.05). ``max_force`` is per spring: a coarser grid has longer
     springs that carry more force at the same cloth tension, so scale it with the grid spacing
     (e.g. 4.5 N for 6 × 6); the env warns when its start or target drape is already torn.
     Subprocess workers started with ``spawn`` need the id ``"cloth_env:ClothDrag-v0"``.
@@ -221,8 +230,8 @@ class ClothDragEnv(gym.Env):
       ``reward_mode``/``progress_epsilon`` (reward shaping), ``horizon``/``observe_time``,
       ``ground_friction``, ``max_strain``, ``scripted_plan``/``handle_reach``. With
       ``observe_sphere`` the sphere is now observed as centre and radius (4 values, was 3).
-      ``obs_frame`` (default ``"world"``, unchanged) and ``observe_target`` (default off) work
-      with both ids.
+      ``obs_frame`` (default ``"world"``, unchanged), ``observe_target`` and ``action_base``
+      (default off) work with both ids.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
@@ -235,8 +244,13 @@ class ClothDragEnv(gym.Env):
                  variation_space: VariationSpace | None = None, observe_material: bool = False,
                  obs_mode: str = "positions", image_size: tuple[int, int] = (64, 64), camera=None,
                  image_state: str | None = None, obs_frame: str = "world", observe_target: bool = False,
-                 **kwargs) -> None:
+                 action_base: str | None = None, residual_scale: float = 0.05, **kwargs) -> None:
         check.choice("render_mode", render_mode, self.metadata["render_modes"], none=True)
+        self.action_base = check.choice("action_base", action_base, ACTION_BASES, none=True)
+        self.residual_scale = check.positive("residual_scale", residual_scale)
+        if self.residual_scale > 0.5:
+            raise ValueError(f"residual_scale must be a real number in (0, 0.5] (m, the largest offset of the "
+                             f"handle from the plan's path per axis), got {residual_scale!r}")
         self.obs_frame = check.choice("obs_frame", obs_frame, OBS_FRAMES)
         self.cfg = cfg = TaskConfig.from_kwargs(**kwargs)
         self.render_mode = render_mode
@@ -336,6 +350,11 @@ class ClothDragEnv(gym.Env):
         self._torn_total = 0
         self._gust = np.zeros(3)
         self._dead = False
+        # The scripted plan's waypoints per scene, for action_base="scripted" (residual actions).
+        self._plans = None if self.action_base is None else task.scripted_waypoints_of(
+            [cfg] if var is None else [var.config(i) for i in range(len(var))])
+        self._plan_index = np.zeros((), dtype=np.int64)
+        self._plan_ref = np.array(self.state.x[m.handle], dtype=np.float64)
         self._last_obs = self._observe()
         self._last_metrics = self._metrics(0)
         self._renderer = None
@@ -354,6 +373,8 @@ class ClothDragEnv(gym.Env):
         self._torn_total = 0
         self._gust = np.zeros(3)
         self._dead = False
+        self._plan_index = np.zeros((), dtype=np.int64)
+        self._plan_ref = np.array(self.state.x[self.model.handle], dtype=np.float64)
         obs = self._last_obs = self._observe()
         metrics = self._last_metrics = self._metrics(0)
         info = self._info(metrics, 0, instability=False)
@@ -367,6 +388,10 @@ class ClothDragEnv(gym.Env):
         cfg, h = self.cfg, self.model.handle
         if self._dead:  # stepping past an instability: nothing left to simulate
             return self._unstable()
+        if self._plans is not None:
+            a, self._plan_ref, self._plan_index = task.residual_action(
+                a, self.state.x[h], self._plan_ref, self._plan_index, self._plans[self._variation],
+                self.residual_scale, cfg)
         velocity = task.action_to_velocity(a, self.state.x[h], cfg)
         wind = None
         if self._wind is not None:
@@ -414,7 +439,8 @@ class ClothDragEnv(gym.Env):
         return {"cloth": self.state.to_dict(), "steps": self._steps, "torn_total": self._torn_total,
                 "gust": self._gust.copy(), "dead": self._dead, "last_obs": copy_obs(self._last_obs),
                 "last_metrics": dict(self._last_metrics),
-                "rng": self.np_random.bit_generator.state, "variation": self._variation}
+                "rng": self.np_random.bit_generator.state, "variation": self._variation,
+                "plan_index": int(self._plan_index), "plan_ref": self._plan_ref.copy()}
 
     def set_state(self, s: dict) -> None:
         s = check.mapping("state", s, "a dict from get_state()")
@@ -440,6 +466,10 @@ class ClothDragEnv(gym.Env):
                              f"{self.observation_space}, got {check.describe(last)}")
         else:
             last = copy_obs(last)
+        plan_index = plan_ref = None
+        if self._plans is not None:
+            plan_index = check.integer("state['plan_index']", s.get("plan_index", 0), 0, self._plans.shape[1])
+            plan_ref = check.vector("state['plan_ref']", s.get("plan_ref", cloth.x[self.model.handle]))
         try:  # on a scratch generator first, so a bad state leaves this env untouched
             type(self.np_random.bit_generator)().state = rng
         except (TypeError, ValueError, KeyError) as e:
@@ -453,6 +483,8 @@ class ClothDragEnv(gym.Env):
         if self.variations is not None:
             self._apply_variation(check.integer("state['variation']", s.get("variation", 0), 0,
                                                 len(self.variations) - 1))
+        if self._plans is not None:
+            self._plan_index, self._plan_ref = np.array(plan_index, dtype=np.int64), plan_ref
 
     # -- scene variations -------------------------------------------------------------------------
     @property

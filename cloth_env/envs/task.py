@@ -303,6 +303,26 @@ def scripted_action(handle: np.ndarray, index: np.ndarray, waypoints: np.ndarray
     return np.clip(v / cfg.max_handle_speed, -1.0, 1.0), index
 
 
+def scripted_waypoints_of(cfgs) -> np.ndarray:
+    """Waypoints (S, K, 3) of the scripted plan in each of the scenes ``cfgs`` (TaskConfigs)."""
+    return np.stack([scripted_waypoints(c) for c in cfgs])
+
+
+def residual_action(action: np.ndarray, handle: np.ndarray, ref: np.ndarray, index: np.ndarray,
+                    waypoints: np.ndarray, scale: float, cfg: TaskConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Executed action of a residual policy (``action_base="scripted"``): the plan
+    (:func:`scripted_action` at ``cfg.scripted_speed``) moves a *reference* handle ``ref`` that
+    starts where the handle starts and follows the plan alone; the action places the real
+    ``handle`` at ``ref + scale · clip(action, -1, 1)`` (m) after the step, as fast as
+    ``max_handle_speed`` allows. Zero actions replay the plan. Shapes as :func:`scripted_action`;
+    returns (action in [-1, 1]³, new reference handle, new index)."""
+    base, index = scripted_action(ref, index, waypoints, cfg.scripted_speed, cfg)
+    step = cfg.max_handle_speed * cfg.dt
+    ref = ref + base * step
+    goal = ref + scale * np.clip(action, -1.0, 1.0)
+    return np.clip((goal - handle) / step, -1.0, 1.0), ref, index
+
+
 # -- start state and target drape (memoised per configuration) --------------------------------------
 @lru_cache(maxsize=16)
 def _settled(cfg: TaskConfig) -> dict:

@@ -48,6 +48,7 @@ W="python -m cloth_env.bench._report"
 run stage_cost $W --md $R/stage_cost.md -- python docs/examples/stage_cost.py
 run drape_basins $W --md $R/drape_basins.md -- python docs/examples/drape_basins.py
 run noise_tears $W --md $R/noise_tears.md -- python docs/examples/noise_tears.py
+run residual_noise $W --md $R/residual_noise.md -- python docs/examples/residual_noise.py
 run policy_cost $W --md $R/policy_cost_amd.md -- python docs/examples/policy_cost.py
 # These need the local runs (runs/ is not kept): the commands are on the performance and training pages.
 run policy_end $W --md $R/policy_end_fast.md -- python docs/examples/policy_end.py runs/diag_def0 runs/ppo_nf0 runs/ppo_nf1 --episodes 20 --env-kwargs substep_bound=spectral substep_safety=0.9 dtype=float32
@@ -56,6 +57,8 @@ run eval_curve_nf $W --md $R/eval_curve_nf.md -- python docs/examples/eval_curve
 run eval_curve_nf_1m $W --md $R/eval_curve_nf_1m.md -- python docs/examples/eval_curve.py runs/ppo_nf0 runs/ppo_nf1 --every 3
 run update_threads_v0 $W --md $R/update_threads_v0_amd.md -- python docs/examples/train_stats.py runs/thr0_a1 runs/thr0_b1 runs/thr0_a2 runs/thr0_b2
 run update_threads $W --md $R/update_threads_amd.md -- python docs/examples/train_stats.py runs/thr_a1 runs/thr_b1 runs/thr_a2 runs/thr_b2
+run res_stats $W --md $R/ppo_v1_res_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1res_s0 runs/ppo_v1res_s1 runs/ppo_v1res_s2
+run res_updates $W --md $R/ppo_update_size_res.md -- python docs/examples/ppo_update_size.py runs/ppo_v1res_s0 runs/ppo_v1res_s1 runs/ppo_v1res_s2
 run drape_shift $W --md $R/drape_shift.md -- python docs/examples/drape_shift.py
 run target_predictability $W --md $R/target_predictability.md -- python docs/examples/target_predictability.py
 run ex_sim     $W --md $R/simulator_quickstart.md --code -- python docs/examples/simulator_quickstart.py
@@ -75,7 +78,7 @@ run soak_fast32_total $W --md $R/soak_fast32_totals.md -- python docs/examples/s
 run ppo_px     python -m agents.evaluate --from-json docs/ppo_px_results.json --md $R/ppo_px_results.md
 run ppo_v1n    python -m agents.evaluate --from-json docs/ppo_v1n_results.json --md $R/ppo_v1n_results.md
 run ppo_nf     python -m agents.evaluate --from-json docs/ppo_nf_results.json --md $R/ppo_nf_results.md
-for f in ppo_v1_heldout ppo_v1_fast_heldout ppo_v1_sfkl_heldout ppo_v1_fsk_heldout ppo_v1_fsk_own ppo_v1_fskl_own ppo_v1_fsks_heldout ppo_v1_fsks_own ppo_v1_fskm_heldout ppo_v1_fskm_own ppo_v1_fskmv_heldout ppo_v1_fskmv_own ppo_v1_fskmv32_heldout ppo_v1_fskmv32_own ppo_v1_fskmvt_heldout; do
+for f in ppo_v1_heldout ppo_v1_fast_heldout ppo_v1_sfkl_heldout ppo_v1_fsk_heldout ppo_v1_fsk_own ppo_v1_fskl_own ppo_v1_fsks_heldout ppo_v1_fsks_own ppo_v1_fskm_heldout ppo_v1_fskm_own ppo_v1_fskmv_heldout ppo_v1_fskmv_own ppo_v1_fskmv32_heldout ppo_v1_fskmv32_own ppo_v1_fskmvt_heldout ppo_v1_res_heldout ppo_v1_res_own; do
     run "$f" python -m agents.evaluate --from-json docs/$f.json --md $R/$f.md
 done
 run zoo_v1     python -m agents.evaluate --from-json docs/zoo_v1_results.json --md $R/zoo_v1.md
