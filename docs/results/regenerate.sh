@@ -85,7 +85,7 @@ for f in ppo_v1_heldout ppo_v1_fast_heldout ppo_v1_sfkl_heldout ppo_v1_fsk_heldo
     run "$f" python -m agents.evaluate --from-json docs/$f.json --md $R/$f.md
 done
 run zoo_v1     python -m agents.evaluate --from-json docs/zoo_v1_results.json --md $R/zoo_v1.md
-run heldout_by_shift $W --md $R/heldout_by_shift.md -- python docs/examples/heldout_by_shift.py docs/ppo_v1_heldout.json docs/ppo_v1_sfkl_heldout.json docs/ppo_v1_fsk_heldout.json docs/ppo_v1_fsks_heldout.json docs/ppo_v1_fskm_heldout.json docs/ppo_v1_fskmv_heldout.json
+run heldout_by_shift $W --md $R/heldout_by_shift.md -- python docs/examples/heldout_by_shift.py docs/ppo_v1_heldout.json docs/ppo_v1_sfkl_heldout.json docs/ppo_v1_fsk_heldout.json docs/ppo_v1_fsks_heldout.json docs/ppo_v1_fskm_heldout.json docs/ppo_v1_fskmv_heldout.json docs/ppo_v1_fskmv32_heldout.json docs/ppo_v1_res_heldout.json docs/ppo_v1_res3_heldout.json
 run soak_total $W --md $R/soak_totals.md -- python docs/examples/soak_totals.py docs/soak/seed_0.log docs/soak/seed_1000000.log docs/soak/seed_2000000.log
 run per_episode $W --md $R/ppo_per_episode.md -- python docs/examples/ppo_per_episode.py docs/ppo_results.json
 # (docs/results/stored/*.md: tables no output file holds, cut from the README by docs/results/stored/extract.sh)
