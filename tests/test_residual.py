@@ -60,6 +60,45 @@ def test_zero_residual_replays_the_closed_loop_plan():
     np.testing.assert_allclose(res.unwrapped._plan_ref, u.state.x[h], rtol=0, atol=1e-9)
 
 
+def test_residual_after_plan_ignores_actions_until_the_last_waypoint():
+    """residual_after_plan: the plan alone (as zero residuals) until the reference handle has
+    reached the last waypoint, then the same residuals as the plain residual env."""
+    gated = gym.make("ClothDrag-v1", action_base="scripted", residual_scale=0.04, residual_after_plan=True, **SMALL)
+    res, _ = _pair()
+    k = len(res.unwrapped._plans[0])
+    rng = np.random.default_rng(2)
+    gated.reset(seed=5)
+    res.reset(seed=5)
+    done_at = None
+    for t in range(90):
+        a = rng.uniform(-1, 1, 3).astype(np.float32)
+        done = int(res.unwrapped._plan_index) == k
+        s1, s2 = gated.step(a), res.step(a if done else np.zeros(3, np.float32))
+        for j in range(4):
+            np.testing.assert_array_equal(s1[j], s2[j], err_msg=f"item {j} at step {t}")
+        if done and done_at is None:
+            done_at = t
+    assert done_at is not None and 20 < done_at < 80  # both phases were stepped
+    with pytest.raises(ValueError, match="residual_after_plan"):
+        gym.make("ClothDrag-v1", residual_after_plan=True, **SMALL)
+
+
+def test_residual_after_plan_native_vector_env_equals_sync_vector_env():
+    kw = dict(action_base="scripted", residual_scale=0.04, residual_after_plan=True, max_episode_steps=80, **SMALL)
+    native = gym.make_vec("ClothDrag-v1", 2, vectorization_mode="vector_entry_point", **kw)
+    sync = gym.make_vec("ClothDrag-v1", 2, vectorization_mode="sync", **kw)
+    np.testing.assert_array_equal(native.reset(seed=3)[0], sync.reset(seed=3)[0])
+    rng = np.random.default_rng(4)
+    moved = False
+    for t in range(80):
+        a = rng.uniform(-1, 1, (2, 3)).astype(np.float32)
+        r1, r2 = native.step(a), sync.step(a)
+        for j in range(4):
+            np.testing.assert_array_equal(r1[j], r2[j], err_msg=f"item {j} at step {t}")
+        moved |= bool((native.unwrapped._plan_index == 3).any())
+    assert moved
+
+
 def test_zero_residual_reaches_the_target():
     res = gym.make("ClothDrag-v1", action_base="scripted")  # the benchmark's nominal scene
     res.reset(seed=1)

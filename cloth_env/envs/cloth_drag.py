@@ -99,6 +99,9 @@ class ClothDragEnv(gym.Env):
     it after the step, ``residual_scale · clip(action, -1, 1)`` (m, default 0.05), reached as fast
     as ``max_handle_speed`` allows. The plan runs to its end whatever the residuals do, and zero
     actions replay it (residual policy learning, Silver et al. 2018; Johannink et al. 2019).
+    With ``residual_after_plan=True`` the action is ignored until the reference handle has
+    reached the plan's last waypoint (the plan alone carries the cloth over the sphere); after
+    that it is the handle's offset from that waypoint, a closed-loop correction of the drape.
 
     ## Observation Space
     ``Box(float32, (rows·cols·3,))``: particle positions (m), particle ``p = r·cols + c`` (row 0 =
@@ -188,7 +191,8 @@ class ClothDragEnv(gym.Env):
     ``observe_target`` (the goal, as in goal-conditioned tasks: each scene's own target drape), ``observe_sphere``,
     ``terminate_on_success``, ``horizon``, ``observe_time``, ``obs_frame`` (``"world"`` or ``"sphere"``), ``render_size`` (W, H pixels), ``target`` (an (N, 3) array that
     replaces the scripted target drape), ``action_base`` (None or ``"scripted"``: residual
-    actions, see Action Space) and ``residual_scale`` (m, in (0, 0.5], default 0.05). ``max_force`` is per spring: a coarser grid has longer
+    actions, see Action Space), ``residual_scale`` (m, in (0, 0.5], default 0.05) and
+    ``residual_after_plan`` (bool, default False; needs ``action_base``). ``max_force`` is per spring: a coarser grid has longer
     springs that carry more force at the same cloth tension, so scale it with the grid spacing
     (e.g. 4.5 N for 6 × 6); the env warns when its start or target drape is already torn.
     Subprocess workers started with ``spawn`` need the id ``"cloth_env:ClothDrag-v0"``.
@@ -231,7 +235,7 @@ class ClothDragEnv(gym.Env):
       ``ground_friction``, ``max_strain``, ``scripted_plan``/``handle_reach``. With
       ``observe_sphere`` the sphere is now observed as centre and radius (4 values, was 3).
       ``obs_frame`` (default ``"world"``, unchanged), ``observe_target`` and ``action_base``
-      (default off) work with both ids.
+      / ``residual_after_plan`` (default off) work with both ids.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
@@ -244,9 +248,15 @@ class ClothDragEnv(gym.Env):
                  variation_space: VariationSpace | None = None, observe_material: bool = False,
                  obs_mode: str = "positions", image_size: tuple[int, int] = (64, 64), camera=None,
                  image_state: str | None = None, obs_frame: str = "world", observe_target: bool = False,
-                 action_base: str | None = None, residual_scale: float = 0.05, **kwargs) -> None:
+                 action_base: str | None = None, residual_scale: float = 0.05,
+                 residual_after_plan: bool = False, **kwargs) -> None:
         check.choice("render_mode", render_mode, self.metadata["render_modes"], none=True)
         self.action_base = check.choice("action_base", action_base, ACTION_BASES, none=True)
+        self.residual_after_plan = check.boolean("residual_after_plan", residual_after_plan)
+        if self.residual_after_plan and self.action_base is None:
+            raise ValueError("residual_after_plan=True needs residual actions: pass action_base='scripted' "
+                             "(allowed: action_base in ['scripted'] with residual_after_plan True or False, "
+                             "or action_base=None with residual_after_plan=False)")
         self.residual_scale = check.positive("residual_scale", residual_scale)
         if self.residual_scale > 0.5:
             raise ValueError(f"residual_scale must be a real number in (0, 0.5] (m, the largest offset of the "
@@ -389,6 +399,8 @@ class ClothDragEnv(gym.Env):
         if self._dead:  # stepping past an instability: nothing left to simulate
             return self._unstable()
         if self._plans is not None:
+            if self.residual_after_plan and self._plan_index < self._plans.shape[-2]:
+                a = np.zeros(3)  # the plan alone until its last waypoint
             a, self._plan_ref, self._plan_index = task.residual_action(
                 a, self.state.x[h], self._plan_ref, self._plan_index, self._plans[self._variation],
                 self.residual_scale, cfg)

@@ -63,7 +63,7 @@ class ClothDragVectorEnv(VectorEnv):
         **kwargs: as :class:`~cloth_env.envs.cloth_drag.ClothDragEnv` (``observe_velocities``,
             ``observe_sphere``, ``terminate_on_success``, ``horizon``, ``observe_time``,
             ``render_size``, ``target``, ``variations``, ``num_variations``, ``variation_space``,
-            ``observe_material``, ``observe_target``, ``obs_mode``, ``obs_frame``, ``action_base``, ``residual_scale`` and every field of :class:`~cloth_env.envs.task.TaskConfig`),
+            ``observe_material``, ``observe_target``, ``obs_mode``, ``obs_frame``, ``action_base``, ``residual_scale``, ``residual_after_plan`` and every field of :class:`~cloth_env.envs.task.TaskConfig`),
             the same for every sub-env; with variations each sub-env draws its own scenes.
     """
 
@@ -76,7 +76,7 @@ class ClothDragVectorEnv(VectorEnv):
                  variation_space=None, observe_material: bool = False, obs_mode: str = "positions",
                  image_size: tuple[int, int] = (64, 64), camera=None, image_state: str | None = None,
                  obs_frame: str = "world", observe_target: bool = False, action_base: str | None = None,
-                 residual_scale: float = 0.05, **kwargs) -> None:
+                 residual_scale: float = 0.05, residual_after_plan: bool = False, **kwargs) -> None:
         self.num_envs = b = check.integer("num_envs", num_envs, 1, 65_536)
         if max_episode_steps is None:
             spec = registry.get(ENV_ID)
@@ -94,7 +94,8 @@ class ClothDragVectorEnv(VectorEnv):
                                          observe_material=observe_material, obs_mode=obs_mode,
                                          image_size=image_size, camera=camera, image_state=image_state,
                                          obs_frame=obs_frame, observe_target=observe_target,
-                                         action_base=action_base, residual_scale=residual_scale, **kwargs)
+                                         action_base=action_base, residual_scale=residual_scale,
+                                         residual_after_plan=residual_after_plan, **kwargs)
         self.cfg, self.scene, self.model, self.target = twin.cfg, twin.scene, twin.model, twin.target
         self.render_mode = render_mode
         self.metadata = {**twin.metadata, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -127,6 +128,7 @@ class ClothDragVectorEnv(VectorEnv):
         self._velocities = twin.observe_velocities
         self.horizon, self._time = twin.horizon, twin.observe_time
         self._plans, self._residual_scale = twin._plans, twin.residual_scale
+        self._after_plan = twin.residual_after_plan
         self._plan_index = np.zeros(b, dtype=np.int64)
         self._plan_ref = np.zeros((b, 3))
 
@@ -209,6 +211,8 @@ class ClothDragVectorEnv(VectorEnv):
 
         x = self.state.x
         if self._plans is not None:  # (reset rows too: their action is replaced below)
+            if self._after_plan:  # the plan alone until its last waypoint
+                a = np.where((self._plan_index < self._plans.shape[-2])[:, None], 0.0, a)
             a, self._plan_ref, self._plan_index = task.residual_action(
                 a, x[:, self.model.handle], self._plan_ref, self._plan_index, self._plans[self._variation],
                 self._residual_scale, cfg)

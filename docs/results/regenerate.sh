@@ -49,8 +49,11 @@ run stage_cost $W --md $R/stage_cost.md -- python docs/examples/stage_cost.py
 run drape_basins $W --md $R/drape_basins.md -- python docs/examples/drape_basins.py
 run noise_tears $W --md $R/noise_tears.md -- python docs/examples/noise_tears.py
 run residual_noise $W --md $R/residual_noise.md -- python docs/examples/residual_noise.py
+run residual_noise_ap $W --md $R/residual_noise_after_plan.md -- python docs/examples/residual_noise.py --after-plan
+run end_offset_oracle $W --md $R/end_offset_oracle.md -- python docs/examples/end_offset_oracle.py --scenes 100 --offset 0.03 0.012
 run policy_cost $W --md $R/policy_cost_amd.md -- python docs/examples/policy_cost.py
 run scene_profile_res $W --md $R/scene_profile_res.md -- python docs/examples/scene_profile.py docs/ppo_v1_fskmv32_heldout.json docs/ppo_v1_res_heldout.json docs/ppo_v1_res3_heldout.json
+run scene_profile_resap $W --md $R/scene_profile_resap.md -- python docs/examples/scene_profile.py docs/ppo_v1_fskmv32_heldout.json docs/ppo_v1_res_heldout.json docs/ppo_v1_resap_heldout.json
 # These need the local runs (runs/ is not kept): the commands are on the performance and training pages.
 run policy_end $W --md $R/policy_end_fast.md -- python docs/examples/policy_end.py runs/diag_def0 runs/ppo_nf0 runs/ppo_nf1 --episodes 20 --env-kwargs substep_bound=spectral substep_safety=0.9 dtype=float32
 run policy_end_def $W --md $R/policy_end_def.md -- python docs/examples/policy_end.py runs/diag_def0 runs/ppo_nf0 --episodes 20 --env-kwargs substep_bound=gershgorin substep_safety=0.5 dtype=float64
@@ -62,6 +65,8 @@ run res_stats $W --md $R/ppo_v1_res_train_stats.md -- python docs/examples/train
 run res_updates $W --md $R/ppo_update_size_res.md -- python docs/examples/ppo_update_size.py runs/ppo_v1res_s0 runs/ppo_v1res_s1 runs/ppo_v1res_s2
 run res3_stats $W --md $R/ppo_v1_res3_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1res3_s0 runs/ppo_v1res3_s1 runs/ppo_v1res3_s2
 run res3_updates $W --md $R/ppo_update_size_res3.md -- python docs/examples/ppo_update_size.py runs/ppo_v1res3_s0 runs/ppo_v1res3_s1 runs/ppo_v1res3_s2
+run resap_stats $W --md $R/ppo_v1_resap_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1resap_s0 runs/ppo_v1resap_s1 runs/ppo_v1resap_s2
+run resap_updates $W --md $R/ppo_update_size_resap.md -- python docs/examples/ppo_update_size.py runs/ppo_v1resap_s0 runs/ppo_v1resap_s1 runs/ppo_v1resap_s2
 run drape_shift $W --md $R/drape_shift.md -- python docs/examples/drape_shift.py
 run target_predictability $W --md $R/target_predictability.md -- python docs/examples/target_predictability.py
 run ex_sim     $W --md $R/simulator_quickstart.md --code -- python docs/examples/simulator_quickstart.py
@@ -81,11 +86,11 @@ run soak_fast32_total $W --md $R/soak_fast32_totals.md -- python docs/examples/s
 run ppo_px     python -m agents.evaluate --from-json docs/ppo_px_results.json --md $R/ppo_px_results.md
 run ppo_v1n    python -m agents.evaluate --from-json docs/ppo_v1n_results.json --md $R/ppo_v1n_results.md
 run ppo_nf     python -m agents.evaluate --from-json docs/ppo_nf_results.json --md $R/ppo_nf_results.md
-for f in ppo_v1_heldout ppo_v1_fast_heldout ppo_v1_sfkl_heldout ppo_v1_fsk_heldout ppo_v1_fsk_own ppo_v1_fskl_own ppo_v1_fsks_heldout ppo_v1_fsks_own ppo_v1_fskm_heldout ppo_v1_fskm_own ppo_v1_fskmv_heldout ppo_v1_fskmv_own ppo_v1_fskmv32_heldout ppo_v1_fskmv32_own ppo_v1_fskmvt_heldout ppo_v1_res_heldout ppo_v1_res_own ppo_v1_res3_heldout ppo_v1_res3_own; do
+for f in ppo_v1_heldout ppo_v1_fast_heldout ppo_v1_sfkl_heldout ppo_v1_fsk_heldout ppo_v1_fsk_own ppo_v1_fskl_own ppo_v1_fsks_heldout ppo_v1_fsks_own ppo_v1_fskm_heldout ppo_v1_fskm_own ppo_v1_fskmv_heldout ppo_v1_fskmv_own ppo_v1_fskmv32_heldout ppo_v1_fskmv32_own ppo_v1_fskmvt_heldout ppo_v1_res_heldout ppo_v1_res_own ppo_v1_res3_heldout ppo_v1_res3_own ppo_v1_resap_heldout ppo_v1_resap_own; do
     run "$f" python -m agents.evaluate --from-json docs/$f.json --md $R/$f.md
 done
 run zoo_v1     python -m agents.evaluate --from-json docs/zoo_v1_results.json --md $R/zoo_v1.md
-run heldout_by_shift $W --md $R/heldout_by_shift.md -- python docs/examples/heldout_by_shift.py docs/ppo_v1_heldout.json docs/ppo_v1_sfkl_heldout.json docs/ppo_v1_fsk_heldout.json docs/ppo_v1_fsks_heldout.json docs/ppo_v1_fskm_heldout.json docs/ppo_v1_fskmv_heldout.json docs/ppo_v1_fskmv32_heldout.json docs/ppo_v1_res_heldout.json docs/ppo_v1_res3_heldout.json
+run heldout_by_shift $W --md $R/heldout_by_shift.md -- python docs/examples/heldout_by_shift.py docs/ppo_v1_heldout.json docs/ppo_v1_sfkl_heldout.json docs/ppo_v1_fsk_heldout.json docs/ppo_v1_fsks_heldout.json docs/ppo_v1_fskm_heldout.json docs/ppo_v1_fskmv_heldout.json docs/ppo_v1_fskmv32_heldout.json docs/ppo_v1_res_heldout.json docs/ppo_v1_res3_heldout.json docs/ppo_v1_resap_heldout.json
 run soak_total $W --md $R/soak_totals.md -- python docs/examples/soak_totals.py docs/soak/seed_0.log docs/soak/seed_1000000.log docs/soak/seed_2000000.log
 run per_episode $W --md $R/ppo_per_episode.md -- python docs/examples/ppo_per_episode.py docs/ppo_results.json
 # (docs/results/stored/*.md: tables no output file holds, cut from the README by docs/results/stored/extract.sh)
