@@ -11,13 +11,13 @@ cloth), but a large gap between the two rows says the target depends on what it 
 
     python docs/examples/target_predictability.py
 """
-import itertools
 import warnings
 
 import gymnasium as gym
 import numpy as np
 
 import cloth_env  # noqa: F401
+from _ridge import fit, poly  # docs/examples/_ridge.py
 
 FAST = {"substep_bound": "spectral", "substep_safety": 0.9, "dtype": "float32"}
 ALPHAS = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
@@ -35,19 +35,6 @@ def features(v, material):
     if material:
         cols.append(v.material(np.arange(len(v))))
     return np.hstack(cols)
-
-
-def poly(x, degree):
-    cols = [np.ones(len(x))]
-    for k in range(1, degree + 1):
-        cols += [np.prod(x[:, c], axis=1) for c in itertools.combinations_with_replacement(range(x.shape[1]), k)]
-    return np.stack(cols, axis=1)
-
-
-def fit(a, y, alpha):
-    reg = alpha * np.eye(a.shape[1])
-    reg[0, 0] = 0.0  # the intercept is not shrunk
-    return np.linalg.solve(a.T @ a + reg, a.T @ y)
 
 
 def mean_distance(pred, target):

@@ -54,6 +54,7 @@ run end_offset_oracle $W --md $R/end_offset_oracle.md -- python docs/examples/en
 run policy_cost $W --md $R/policy_cost_amd.md -- python docs/examples/policy_cost.py
 run scene_profile_res $W --md $R/scene_profile_res.md -- python docs/examples/scene_profile.py docs/ppo_v1_fskmv32_heldout.json docs/ppo_v1_res_heldout.json docs/ppo_v1_res3_heldout.json
 run scene_profile_resap $W --md $R/scene_profile_resap.md -- python docs/examples/scene_profile.py docs/ppo_v1_fskmv32_heldout.json docs/ppo_v1_res_heldout.json docs/ppo_v1_resap_heldout.json
+run scene_profile_bc $W --md $R/scene_profile_bc.md -- python docs/examples/scene_profile.py docs/ppo_v1_resap_heldout.json docs/ppo_v1_bc_heldout.json docs/bc_oracle_heldout.json
 # These need the local runs (runs/ is not kept): the commands are on the performance and training pages.
 run policy_end $W --md $R/policy_end_fast.md -- python docs/examples/policy_end.py runs/diag_def0 runs/ppo_nf0 runs/ppo_nf1 --episodes 20 --env-kwargs substep_bound=spectral substep_safety=0.9 dtype=float32
 run policy_end_def $W --md $R/policy_end_def.md -- python docs/examples/policy_end.py runs/diag_def0 runs/ppo_nf0 --episodes 20 --env-kwargs substep_bound=gershgorin substep_safety=0.5 dtype=float64
@@ -67,6 +68,10 @@ run res3_stats $W --md $R/ppo_v1_res3_train_stats.md -- python docs/examples/tra
 run res3_updates $W --md $R/ppo_update_size_res3.md -- python docs/examples/ppo_update_size.py runs/ppo_v1res3_s0 runs/ppo_v1res3_s1 runs/ppo_v1res3_s2
 run resap_stats $W --md $R/ppo_v1_resap_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1resap_s0 runs/ppo_v1resap_s1 runs/ppo_v1resap_s2
 run resap_updates $W --md $R/ppo_update_size_resap.md -- python docs/examples/ppo_update_size.py runs/ppo_v1resap_s0 runs/ppo_v1resap_s1 runs/ppo_v1resap_s2
+# runs/end_offset_grid.npz: NUMBA_NUM_THREADS=2 python docs/examples/end_offset_learnable.py --offset 0.015 0.03 --save runs/end_offset_grid.npz (33 min)
+run end_offset_learnable $W --md $R/end_offset_learnable.md -- python docs/examples/end_offset_learnable.py --load runs/end_offset_grid.npz --write-teacher runs/end_offset_oracle_teacher.npz 0.03 oracle 0.01
+run bc_stats $W --md $R/ppo_v1_bc_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1bc_s0 runs/ppo_v1bc_s1 runs/ppo_v1bc_s2
+run bc_updates $W --md $R/ppo_update_size_bc.md -- python docs/examples/ppo_update_size.py runs/ppo_v1bc_s0 runs/ppo_v1bc_s1 runs/ppo_v1bc_s2
 run drape_shift $W --md $R/drape_shift.md -- python docs/examples/drape_shift.py
 run target_predictability $W --md $R/target_predictability.md -- python docs/examples/target_predictability.py
 run ex_sim     $W --md $R/simulator_quickstart.md --code -- python docs/examples/simulator_quickstart.py
@@ -86,7 +91,7 @@ run soak_fast32_total $W --md $R/soak_fast32_totals.md -- python docs/examples/s
 run ppo_px     python -m agents.evaluate --from-json docs/ppo_px_results.json --md $R/ppo_px_results.md
 run ppo_v1n    python -m agents.evaluate --from-json docs/ppo_v1n_results.json --md $R/ppo_v1n_results.md
 run ppo_nf     python -m agents.evaluate --from-json docs/ppo_nf_results.json --md $R/ppo_nf_results.md
-for f in ppo_v1_heldout ppo_v1_fast_heldout ppo_v1_sfkl_heldout ppo_v1_fsk_heldout ppo_v1_fsk_own ppo_v1_fskl_own ppo_v1_fsks_heldout ppo_v1_fsks_own ppo_v1_fskm_heldout ppo_v1_fskm_own ppo_v1_fskmv_heldout ppo_v1_fskmv_own ppo_v1_fskmv32_heldout ppo_v1_fskmv32_own ppo_v1_fskmvt_heldout ppo_v1_res_heldout ppo_v1_res_own ppo_v1_res3_heldout ppo_v1_res3_own ppo_v1_resap_heldout ppo_v1_resap_own; do
+for f in ppo_v1_heldout ppo_v1_fast_heldout ppo_v1_sfkl_heldout ppo_v1_fsk_heldout ppo_v1_fsk_own ppo_v1_fskl_own ppo_v1_fsks_heldout ppo_v1_fsks_own ppo_v1_fskm_heldout ppo_v1_fskm_own ppo_v1_fskmv_heldout ppo_v1_fskmv_own ppo_v1_fskmv32_heldout ppo_v1_fskmv32_own ppo_v1_fskmvt_heldout ppo_v1_res_heldout ppo_v1_res_own ppo_v1_res3_heldout ppo_v1_res3_own ppo_v1_resap_heldout ppo_v1_resap_own ppo_v1_bc_heldout ppo_v1_bc_own bc_oracle_heldout bc_oracle_own; do
     run "$f" python -m agents.evaluate --from-json docs/$f.json --md $R/$f.md
 done
 run zoo_v1     python -m agents.evaluate --from-json docs/zoo_v1_results.json --md $R/zoo_v1.md
