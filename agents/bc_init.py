@@ -32,6 +32,7 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
+from tqdm.auto import tqdm
 
 from agents import common
 
@@ -52,6 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--log-dir", default="runs")
     p.add_argument("--run-name", required=True)
+    p.add_argument("--no-progress-bar", action="store_true", help="no progress bars (collection, fit)")
     return p
 
 
@@ -61,6 +63,8 @@ def _positive(name: str, value, kind=int) -> None:
 
 
 def load_teacher(path: str, n_variations: int, action_dim: int) -> np.ndarray:
+    if not Path(path).is_file():
+        raise ValueError(f"--teacher {path!r}: no such file")
     with np.load(path) as z:
         if "action" not in z:
             raise ValueError(f"--teacher {path!r} has no array 'action'")
@@ -73,7 +77,7 @@ def load_teacher(path: str, n_variations: int, action_dim: int) -> np.ndarray:
     return a
 
 
-def collect(venv: VecNormalize, teacher: np.ndarray, episodes: int):
+def collect(venv: VecNormalize, teacher: np.ndarray, episodes: int, progress: bool = True):
     """Raw observations, teacher actions, raw rewards, episode ids and scene variations of the
     steps of ``episodes`` episodes (each sub-env draws its scenes as in training)."""
     n = venv.num_envs
@@ -82,6 +86,7 @@ def collect(venv: VecNormalize, teacher: np.ndarray, episodes: int):
     next_ep, done_eps = n, 0
     venv.reset()
     raw = venv.get_original_obs()
+    bar = tqdm(total=episodes, unit="episode", desc="bc: teacher episodes", disable=not progress)
     while done_eps < episodes:
         var = np.asarray(venv.get_attr("_variation"))
         a = teacher[var]
@@ -95,6 +100,8 @@ def collect(venv: VecNormalize, teacher: np.ndarray, episodes: int):
         for i in np.flatnonzero(dones):
             ep[i], next_ep = next_ep, next_ep + 1
             done_eps += 1
+            bar.update(int(done_eps <= episodes))
+    bar.close()
     obs, act, rew, eps, var = (np.concatenate(v) for v in (obs_l, act_l, rew_l, ep_l, var_l))
     keep = eps < episodes  # drop the unfinished episodes
     return obs[keep], act[keep], rew[keep], eps[keep], var[keep]
@@ -136,7 +143,7 @@ def main(argv: list[str] | None = None) -> Path:
     if n_var == 0:
         raise ValueError("bc_init needs an env with variations (the teacher acts per variation)")
     teacher = load_teacher(args.teacher, n_var, venv.action_space.shape[0])
-    obs, act, rew, eps, var = collect(venv, teacher, args.episodes)
+    obs, act, rew, eps, var = collect(venv, teacher, args.episodes, not args.no_progress_bar)
     t_collect = time.perf_counter() - t0
 
     venv.training = False
@@ -149,7 +156,7 @@ def main(argv: list[str] | None = None) -> Path:
     opt = torch.optim.Adam(params, lr=args.lr)
     losses = []
     t1 = time.perf_counter()
-    for _ in range(args.epochs):
+    for _ in tqdm(range(args.epochs), unit="epoch", desc="bc: fit", disable=args.no_progress_bar):
         perm = torch.randperm(len(x))
         tot_a = tot_v = 0.0
         for b in perm.split(args.batch_size):

@@ -60,7 +60,9 @@ def test_cloned_policy_plays_the_teachers_action_per_scene(variations_cache, mon
         obs, _ = env.reset(seed=100 + i, options={"variation": i})  # starts not in the recorded episodes
         got.append(model.predict(norm.normalize_obs(obs[None]), deterministic=True)[0][0])
     got = np.array(got)
-    # each scene's action points along its teacher's (the untrained policy's is ≈ 0 everywhere)
+    # each scene's action points along its teacher's (the untrained policy's is ≈ 0 everywhere). The
+    # starts differ from the recorded ones, so the clone is not exact there: 0.18 off at most here, and
+    # 0.3 still separates the right action from the ≈ 0.5 error of a wrong or untrained one.
     assert (np.abs(got).argmax(axis=1) == np.abs(TEACHER).argmax(axis=1)).all()
     assert (np.sign(got[np.arange(4), np.abs(TEACHER).argmax(axis=1)]) == np.sign(TEACHER.sum(axis=1))).all()
     assert np.abs(got - TEACHER).max() < 0.3
@@ -87,6 +89,8 @@ def test_bad_teacher_names_the_argument(variations_cache, monkeypatch, tmp_path,
     np.savez(path, offsets=TEACHER)
     with pytest.raises(ValueError, match="--teacher .*no array 'action'"):
         bc_init.main(_argv(path, tmp_path))
+    with pytest.raises(ValueError, match="--teacher .*no such file"):
+        bc_init.main(_argv(tmp_path / "missing.npz", tmp_path))
 
 
 @pytest.mark.parametrize("flag, value", [("--episodes", "0"), ("--epochs", "-1"), ("--n-envs", "0"),

@@ -23,6 +23,7 @@ import warnings
 
 import gymnasium as gym
 import numpy as np
+from tqdm.auto import tqdm
 
 import cloth_env  # noqa: F401
 from _ridge import fit, poly  # docs/examples/_ridge.py
@@ -47,7 +48,7 @@ def play(split, kw, offsets):
                            variations=split, **BASE, **kw)
         scenes = len(gym.make("ClothDrag-v1", variations=split, **kw).unwrapped.variations)
     score, torn = np.zeros((scenes, n)), np.zeros((scenes, n), bool)
-    for i in range(scenes):
+    for i in tqdm(range(scenes), unit="scene", desc=f"{split} {kw or 'defaults'}, d = {offsets.max():g} m"):
         env.reset(seed=[1000 + i] * n, options={"variation": i})
         for _ in range(150):
             *_, info = env.step(offsets / SCALE)
