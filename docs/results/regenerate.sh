@@ -50,11 +50,15 @@ run drape_basins $W --md $R/drape_basins.md -- python docs/examples/drape_basins
 run noise_tears $W --md $R/noise_tears.md -- python docs/examples/noise_tears.py
 run residual_noise $W --md $R/residual_noise.md -- python docs/examples/residual_noise.py
 run residual_noise_ap $W --md $R/residual_noise_after_plan.md -- python docs/examples/residual_noise.py --after-plan
+run sde_noise env NUMBA_NUM_THREADS=1 $W --md $R/sde_noise.md -- python docs/examples/sde_noise.py
+run sde_noise_2t env NUMBA_NUM_THREADS=2 $W --md $R/sde_noise_2threads.md -- python docs/examples/sde_noise.py
+run plan_paths env NUMBA_NUM_THREADS=1 $W --md $R/plan_paths.md -- python docs/examples/plan_paths.py
 run end_offset_oracle $W --md $R/end_offset_oracle.md -- python docs/examples/end_offset_oracle.py --scenes 100 --offset 0.03 0.012
 run policy_cost $W --md $R/policy_cost_amd.md -- python docs/examples/policy_cost.py
 run scene_profile_res $W --md $R/scene_profile_res.md -- python docs/examples/scene_profile.py docs/ppo_v1_fskmv32_heldout.json docs/ppo_v1_res_heldout.json docs/ppo_v1_res3_heldout.json
 run scene_profile_resap $W --md $R/scene_profile_resap.md -- python docs/examples/scene_profile.py docs/ppo_v1_fskmv32_heldout.json docs/ppo_v1_res_heldout.json docs/ppo_v1_resap_heldout.json
 run scene_profile_bc $W --md $R/scene_profile_bc.md -- python docs/examples/scene_profile.py docs/ppo_v1_resap_heldout.json docs/ppo_v1_bc_heldout.json docs/bc_oracle_heldout.json
+run scene_profile_reslam $W --md $R/scene_profile_reslam.md -- python docs/examples/scene_profile.py docs/ppo_v1_res_heldout.json docs/ppo_v1_reslam_heldout.json
 # These need the local runs (runs/ is not kept): the commands are on the performance and training pages.
 run policy_end $W --md $R/policy_end_fast.md -- python docs/examples/policy_end.py runs/diag_def0 runs/ppo_nf0 runs/ppo_nf1 --episodes 20 --env-kwargs substep_bound=spectral substep_safety=0.9 dtype=float32
 run policy_end_def $W --md $R/policy_end_def.md -- python docs/examples/policy_end.py runs/diag_def0 runs/ppo_nf0 --episodes 20 --env-kwargs substep_bound=gershgorin substep_safety=0.5 dtype=float64
@@ -72,6 +76,8 @@ run resap_updates $W --md $R/ppo_update_size_resap.md -- python docs/examples/pp
 run end_offset_learnable $W --md $R/end_offset_learnable.md -- python docs/examples/end_offset_learnable.py --load runs/end_offset_grid.npz --write-teacher runs/end_offset_oracle_teacher.npz 0.03 oracle 0.01
 run bc_stats $W --md $R/ppo_v1_bc_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1bc_s0 runs/ppo_v1bc_s1 runs/ppo_v1bc_s2
 run bc_updates $W --md $R/ppo_update_size_bc.md -- python docs/examples/ppo_update_size.py runs/ppo_v1bc_s0 runs/ppo_v1bc_s1 runs/ppo_v1bc_s2
+run reslam_stats $W --md $R/ppo_v1_reslam_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1reslam_s0 runs/ppo_v1reslam_s1 runs/ppo_v1reslam_s2
+run reslam_updates $W --md $R/ppo_update_size_reslam.md -- python docs/examples/ppo_update_size.py runs/ppo_v1reslam_s0 runs/ppo_v1reslam_s1 runs/ppo_v1reslam_s2
 run drape_shift $W --md $R/drape_shift.md -- python docs/examples/drape_shift.py
 run target_predictability $W --md $R/target_predictability.md -- python docs/examples/target_predictability.py
 run ex_sim     $W --md $R/simulator_quickstart.md --code -- python docs/examples/simulator_quickstart.py
@@ -91,10 +97,11 @@ run soak_fast32_total $W --md $R/soak_fast32_totals.md -- python docs/examples/s
 run ppo_px     python -m agents.evaluate --from-json docs/ppo_px_results.json --md $R/ppo_px_results.md
 run ppo_v1n    python -m agents.evaluate --from-json docs/ppo_v1n_results.json --md $R/ppo_v1n_results.md
 run ppo_nf     python -m agents.evaluate --from-json docs/ppo_nf_results.json --md $R/ppo_nf_results.md
-for f in ppo_v1_heldout ppo_v1_fast_heldout ppo_v1_sfkl_heldout ppo_v1_fsk_heldout ppo_v1_fsk_own ppo_v1_fskl_own ppo_v1_fsks_heldout ppo_v1_fsks_own ppo_v1_fskm_heldout ppo_v1_fskm_own ppo_v1_fskmv_heldout ppo_v1_fskmv_own ppo_v1_fskmv32_heldout ppo_v1_fskmv32_own ppo_v1_fskmvt_heldout ppo_v1_res_heldout ppo_v1_res_own ppo_v1_res3_heldout ppo_v1_res3_own ppo_v1_resap_heldout ppo_v1_resap_own ppo_v1_bc_heldout ppo_v1_bc_own bc_oracle_heldout bc_oracle_own; do
+for f in ppo_v1_heldout ppo_v1_fast_heldout ppo_v1_sfkl_heldout ppo_v1_fsk_heldout ppo_v1_fsk_own ppo_v1_fskl_own ppo_v1_fsks_heldout ppo_v1_fsks_own ppo_v1_fskm_heldout ppo_v1_fskm_own ppo_v1_fskmv_heldout ppo_v1_fskmv_own ppo_v1_fskmv32_heldout ppo_v1_fskmv32_own ppo_v1_fskmvt_heldout ppo_v1_res_heldout ppo_v1_res_own ppo_v1_res3_heldout ppo_v1_res3_own ppo_v1_resap_heldout ppo_v1_resap_own ppo_v1_bc_heldout ppo_v1_bc_own bc_oracle_heldout bc_oracle_own ppo_v1_reslam_heldout ppo_v1_reslam_own; do
     run "$f" python -m agents.evaluate --from-json docs/$f.json --md $R/$f.md
 done
 run zoo_v1     python -m agents.evaluate --from-json docs/zoo_v1_results.json --md $R/zoo_v1.md
+run heldout_summary $W --md $R/heldout_summary.md -- python docs/examples/heldout_summary.py "ppo_v1var: the v1 entry=docs/ppo_v1_heldout.json" "ppo_v1sfkl: + sphere frame, target_kl 0.03=docs/ppo_v1_sfkl_heldout.json" "ppo_v1fsk: + fast setting=docs/ppo_v1_fsk_heldout.json" "ppo_v1fsks: fsk + log_std_init -1.6=docs/ppo_v1_fsks_heldout.json" "ppo_v1fskm: fsk + material observed=docs/ppo_v1_fskm_heldout.json" "ppo_v1fskmv: fskm + velocities observed=docs/ppo_v1_fskmv_heldout.json" "ppo_v1fskmv32: fskmv + 32 cloths=docs/ppo_v1_fskmv32_heldout.json" "ppo_v1fskmvt: fskmv + target observed=docs/ppo_v1_fskmvt_heldout.json" "ppo_v1res: fskmv32 + residual on the plan=docs/ppo_v1_res_heldout.json" "ppo_v1res3: res, log_std_init -3.0=docs/ppo_v1_res3_heldout.json" "ppo_v1resap: res, only after the plan=docs/ppo_v1_resap_heldout.json" "bc_oracle: clone of the oracle (no PPO)=docs/bc_oracle_heldout.json" "ppo_v1bc: resap from the clone=docs/ppo_v1_bc_heldout.json" "ppo_v1reslam: res, gae_lambda 0.99=docs/ppo_v1_reslam_heldout.json"
 run heldout_by_shift $W --md $R/heldout_by_shift.md -- python docs/examples/heldout_by_shift.py docs/ppo_v1_heldout.json docs/ppo_v1_sfkl_heldout.json docs/ppo_v1_fsk_heldout.json docs/ppo_v1_fsks_heldout.json docs/ppo_v1_fskm_heldout.json docs/ppo_v1_fskmv_heldout.json docs/ppo_v1_fskmv32_heldout.json docs/ppo_v1_res_heldout.json docs/ppo_v1_res3_heldout.json docs/ppo_v1_resap_heldout.json
 run soak_total $W --md $R/soak_totals.md -- python docs/examples/soak_totals.py docs/soak/seed_0.log docs/soak/seed_1000000.log docs/soak/seed_2000000.log
 run per_episode $W --md $R/ppo_per_episode.md -- python docs/examples/ppo_per_episode.py docs/ppo_results.json
