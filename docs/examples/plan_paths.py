@@ -21,6 +21,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from tqdm.auto import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 import cloth_env  # noqa: F401,E402
@@ -62,7 +63,8 @@ def main(argv=None):
     rng = np.random.default_rng(0)
     modes = {"observed": plain, "exact": plain, "residual 0": res, "exact, jittered": plain}
     keys = {"observed": "observed", "exact": "exact", "residual 0": "residual", "exact, jittered": "jitter"}
-    out = {m: np.array([episode(env, i, keys[m], rng) for i in range(args.scenes)]) for m, env in modes.items()}
+    out = {m: np.array([episode(env, i, keys[m], rng) for i in tqdm(range(args.scenes), unit="scene", desc=m)])
+           for m, env in modes.items()}
     ref = out["exact"][:, 0]
     print(f"ClothDrag-v1 default physics, default test scenes 0–{args.scenes - 1}, seed 1000 + scene\n")
     print("| plan path | mean drape score | torn | scenes off `exact` by > 0.01 | largest difference | "
