@@ -80,6 +80,7 @@ run bc_updates $W --md $R/ppo_update_size_bc.md -- python docs/examples/ppo_upda
 run reslam_stats $W --md $R/ppo_v1_reslam_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1reslam_s0 runs/ppo_v1reslam_s1 runs/ppo_v1reslam_s2
 run reslam_updates $W --md $R/ppo_update_size_reslam.md -- python docs/examples/ppo_update_size.py runs/ppo_v1reslam_s0 runs/ppo_v1reslam_s1 runs/ppo_v1reslam_s2
 run reslr_stats $W --md $R/ppo_v1_reslr_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1reslr_s0 runs/ppo_v1reslr_s1 runs/ppo_v1reslr_s2
+run reslr2_stats $W --md $R/ppo_v1_reslr2_probe_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1reslr2_s0
 run reslr_updates $W --md $R/ppo_update_size_reslr.md -- python docs/examples/ppo_update_size.py runs/ppo_v1reslr_s0 runs/ppo_v1reslr_s1 runs/ppo_v1reslr_s2
 run drape_shift $W --md $R/drape_shift.md -- python docs/examples/drape_shift.py
 run target_predictability $W --md $R/target_predictability.md -- python docs/examples/target_predictability.py
@@ -100,7 +101,7 @@ run soak_fast32_total $W --md $R/soak_fast32_totals.md -- python docs/examples/s
 run ppo_px     python -m agents.evaluate --from-json docs/ppo_px_results.json --md $R/ppo_px_results.md
 run ppo_v1n    python -m agents.evaluate --from-json docs/ppo_v1n_results.json --md $R/ppo_v1n_results.md
 run ppo_nf     python -m agents.evaluate --from-json docs/ppo_nf_results.json --md $R/ppo_nf_results.md
-for f in ppo_v1_heldout ppo_v1_fast_heldout ppo_v1_sfkl_heldout ppo_v1_fsk_heldout ppo_v1_fsk_own ppo_v1_fskl_own ppo_v1_fsks_heldout ppo_v1_fsks_own ppo_v1_fskm_heldout ppo_v1_fskm_own ppo_v1_fskmv_heldout ppo_v1_fskmv_own ppo_v1_fskmv32_heldout ppo_v1_fskmv32_own ppo_v1_fskmvt_heldout ppo_v1_res_heldout ppo_v1_res_own ppo_v1_res3_heldout ppo_v1_res3_own ppo_v1_resap_heldout ppo_v1_resap_own ppo_v1_bc_heldout ppo_v1_bc_own bc_oracle_heldout bc_oracle_own ppo_v1_reslam_heldout ppo_v1_reslam_own ppo_v1_reslr_heldout ppo_v1_reslr_own; do
+for f in ppo_v1_heldout ppo_v1_fast_heldout ppo_v1_sfkl_heldout ppo_v1_fsk_heldout ppo_v1_fsk_own ppo_v1_fskl_own ppo_v1_fsks_heldout ppo_v1_fsks_own ppo_v1_fskm_heldout ppo_v1_fskm_own ppo_v1_fskmv_heldout ppo_v1_fskmv_own ppo_v1_fskmv32_heldout ppo_v1_fskmv32_own ppo_v1_fskmvt_heldout ppo_v1_res_heldout ppo_v1_res_own ppo_v1_res3_heldout ppo_v1_res3_own ppo_v1_resap_heldout ppo_v1_resap_own ppo_v1_bc_heldout ppo_v1_bc_own bc_oracle_heldout bc_oracle_own ppo_v1_reslam_heldout ppo_v1_reslam_own ppo_v1_reslr_heldout ppo_v1_reslr_own ppo_v1_reslr2_probe_heldout; do
     run "$f" python -m agents.evaluate --from-json docs/$f.json --md $R/$f.md
 done
 run zoo_v1     python -m agents.evaluate --from-json docs/zoo_v1_results.json --md $R/zoo_v1.md
