@@ -138,7 +138,13 @@ def test_no_float64_in_the_float32_kernels():
     sigs = [s for s in grid.run_semi_implicit_grid.signatures
             if s[4] == numba.float32 and s[13].dtype.dtype == numba.float32]
     assert sigs, grid.run_semi_implicit_grid.signatures
-    assert (sigs[0][24].dtype, sigs[0][25], sigs[0][26].dtype) == (numba.float32,) * 3  # gravity, drag, wind
+    # Other tests in this worker may have compiled float32 variants without gravity or wind
+    # (None), so look for this step's variant and check that no float32 variant mixes in doubles.
+    def dtype_of(t):  # gravity, wind: an array or None; drag: a scalar
+        return getattr(t, "dtype", t)
+    mixes = [(dtype_of(s[24]), s[25], dtype_of(s[26])) for s in sigs]
+    assert (numba.float32,) * 3 in mixes, mixes  # gravity, drag, wind of this step
+    assert all(t in (numba.float32, numba.none) for m in mixes for t in m), mixes
     # Both passes, with tearing, drag, wind and every collider kind: no double anywhere, and
     # vectorised (float vectors).
     lo, hi = g.first, g.first + g.n_particles
