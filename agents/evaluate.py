@@ -162,7 +162,7 @@ def baseline_policies(names: list[str]) -> dict[str, Callable[[gym.Env, int], Po
     return out
 
 
-RESIDUAL_KEYS = ("action_base", "residual_scale", "residual_after_plan")
+RESIDUAL_KEYS = ("action_base", "residual_scale", "residual_after_plan", "residual_deadzone")
 
 
 def baseline_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:

@@ -217,6 +217,9 @@ BAD_ENV = {
     "action_base": [(3, T), (True, T), (["scripted"], T), ("plan", V), ("Scripted", V)],
     "residual_scale": [("0.05", T), (None, T), (True, T), (NAN, V), (0.0, V), (-0.05, V), (0.6, V)],
     "residual_after_plan": _flag() + [(True, V)],  # without action_base
+    "residual_deadzone": [("0.1", T), (None, T), (True, T), Bad(NAN, V, {"action_base": "scripted"}),
+                          Bad(-0.1, V, {"action_base": "scripted"}), Bad(0.95, V, {"action_base": "scripted"}),
+                          (0.1, V)],  # without action_base
 }
 # No range: True or False; a VariationSpace (which checks its own fields).
 ENV_FLAGS = {"observe_velocities", "observe_target", "observe_sphere", "terminate_on_success", "variation_space"}

@@ -150,7 +150,8 @@ def test_evaluate_plays_baselines_without_the_residual(tmp_path):
 
     from agents import evaluate, train_ppo
 
-    kw = {**SMALL, "action_base": "scripted", "residual_scale": 0.04}
+    kw = {**SMALL, "action_base": "scripted", "residual_scale": 0.04, "residual_after_plan": True,
+          "residual_deadzone": 0.2}
     run = train_ppo.train(["--env", "ClothDrag-v1", "--env-kwargs", json.dumps(kw), "--n-envs", "2",
                            "--total-timesteps", "128", "--params", "n_steps=64", "batch_size=64", "n_epochs=1",
                            "--eval-freq", "1000", "--log-dir", str(tmp_path), "--run-name", "res",
@@ -162,3 +163,53 @@ def test_evaluate_plays_baselines_without_the_residual(tmp_path):
     for name in ("random", "scripted"):
         assert out["policies"][name]["episodes"] == plain["policies"][name]["episodes"]
     assert "PPO res" in out["policies"]
+
+
+def test_evaluate_drops_every_residual_argument_for_the_baselines():
+    import inspect
+
+    from agents.evaluate import RESIDUAL_KEYS
+    from cloth_env.envs.cloth_drag import ClothDragEnv
+
+    params = inspect.signature(ClothDragEnv.__init__).parameters
+    assert {k for k in params if k.startswith("residual_") or k == "action_base"} == set(RESIDUAL_KEYS)
+
+
+def test_residual_offset_against_a_reference():
+    """The dead zone per component: |a| <= τ gives 0, the rest keeps its sign and reaches ±1 at ±1."""
+    a = np.array([-2.0, -1.0, -0.5, -0.25, -0.1, 0.0, 0.2, 0.25, 0.4, 1.0, 3.0])
+    want = np.array([-1.0, -1.0, -1 / 3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.2, 1.0, 1.0])
+    np.testing.assert_allclose(task.residual_offset(a, 0.25), want, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(task.residual_offset(a), np.clip(a, -1, 1))  # no dead zone: the clip
+
+
+def test_residual_deadzone_maps_actions_onto_the_plain_residual_env():
+    """With a dead zone, an action plays as the plain residual env's action residual_offset(a, τ):
+    actions inside ±τ replay the plan bit for bit, the rest is rescaled."""
+    tau = 0.3
+    dz = gym.make("ClothDrag-v1", action_base="scripted", residual_scale=0.04, residual_deadzone=tau, **SMALL)
+    res, _ = _pair()
+    rng = np.random.default_rng(6)
+    for actions in (rng.uniform(-tau, tau, (40, 3)), rng.uniform(-1.2, 1.2, (40, 3))):
+        dz.reset(seed=7)
+        res.reset(seed=7)
+        for t, a in enumerate(actions.astype(np.float32)):
+            s1, s2 = dz.step(a), res.step(task.residual_offset(a.astype(np.float64), tau))
+            for j in range(4):
+                np.testing.assert_array_equal(s1[j], s2[j], err_msg=f"item {j} at step {t}")
+    with pytest.raises(ValueError, match="residual_deadzone"):
+        gym.make("ClothDrag-v1", residual_deadzone=0.1, **SMALL)
+
+
+def test_residual_deadzone_native_vector_env_equals_sync_vector_env():
+    kw = dict(action_base="scripted", residual_scale=0.04, residual_after_plan=True, residual_deadzone=0.2,
+              max_episode_steps=80, **SMALL)
+    native = gym.make_vec("ClothDrag-v1", 2, vectorization_mode="vector_entry_point", **kw)
+    sync = gym.make_vec("ClothDrag-v1", 2, vectorization_mode="sync", **kw)
+    np.testing.assert_array_equal(native.reset(seed=8)[0], sync.reset(seed=8)[0])
+    rng = np.random.default_rng(9)
+    for t in range(80):
+        a = rng.uniform(-1, 1, (2, 3)).astype(np.float32)
+        r1, r2 = native.step(a), sync.step(a)
+        for j in range(4):
+            np.testing.assert_array_equal(r1[j], r2[j], err_msg=f"item {j} at step {t}")

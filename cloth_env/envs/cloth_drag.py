@@ -97,7 +97,9 @@ class ClothDragEnv(gym.Env):
     controller that defines the target drape): the plan steers a reference handle that starts at
     the real one and moves with the plan alone, and the action is the real handle's offset from
     it after the step, ``residual_scale · clip(action, -1, 1)`` (m, default 0.05), reached as fast
-    as ``max_handle_speed`` allows. The plan runs to its end whatever the residuals do, and zero
+    as ``max_handle_speed`` allows. With ``residual_deadzone`` = τ > 0 each component inside ±τ
+    counts as 0 and the rest is rescaled to the full range, ``(|a| − τ) / (1 − τ)`` with its sign,
+    so a policy whose mean is only near zero replays the plan exactly. The plan runs to its end whatever the residuals do, and zero
     actions replay it (residual policy learning, Silver et al. 2018; Johannink et al. 2019).
     With ``residual_after_plan=True`` the action is ignored until the reference handle has
     reached the plan's last waypoint (the plan alone carries the cloth over the sphere); after
@@ -192,7 +194,8 @@ class ClothDragEnv(gym.Env):
     ``terminate_on_success``, ``horizon``, ``observe_time``, ``obs_frame`` (``"world"`` or ``"sphere"``), ``render_size`` (W, H pixels), ``target`` (an (N, 3) array that
     replaces the scripted target drape), ``action_base`` (None or ``"scripted"``: residual
     actions, see Action Space), ``residual_scale`` (m, in (0, 0.5], default 0.05) and
-    ``residual_after_plan`` (bool, default False; needs ``action_base``). ``max_force`` is per spring: a coarser grid has longer
+    ``residual_after_plan`` (bool, default False; needs ``action_base``), ``residual_deadzone``
+    (in [0, 0.9], default 0: none; > 0 needs ``action_base``). ``max_force`` is per spring: a coarser grid has longer
     springs that carry more force at the same cloth tension, so scale it with the grid spacing
     (e.g. 4.5 N for 6 × 6); the env warns when its start or target drape is already torn.
     Subprocess workers started with ``spawn`` need the id ``"cloth_env:ClothDrag-v0"``.
@@ -235,7 +238,8 @@ class ClothDragEnv(gym.Env):
       ``ground_friction``, ``max_strain``, ``scripted_plan``/``handle_reach``. With
       ``observe_sphere`` the sphere is now observed as centre and radius (4 values, was 3).
       ``obs_frame`` (default ``"world"``, unchanged), ``observe_target`` and ``action_base``
-      / ``residual_after_plan`` (default off) work with both ids.
+      / ``residual_after_plan`` (default off) work with both ids, and so does
+      ``residual_deadzone`` (default 0, added later without changing either id's defaults).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
@@ -249,7 +253,7 @@ class ClothDragEnv(gym.Env):
                  obs_mode: str = "positions", image_size: tuple[int, int] = (64, 64), camera=None,
                  image_state: str | None = None, obs_frame: str = "world", observe_target: bool = False,
                  action_base: str | None = None, residual_scale: float = 0.05,
-                 residual_after_plan: bool = False, **kwargs) -> None:
+                 residual_after_plan: bool = False, residual_deadzone: float = 0.0, **kwargs) -> None:
         check.choice("render_mode", render_mode, self.metadata["render_modes"], none=True)
         self.action_base = check.choice("action_base", action_base, ACTION_BASES, none=True)
         self.residual_after_plan = check.boolean("residual_after_plan", residual_after_plan)
@@ -261,6 +265,11 @@ class ClothDragEnv(gym.Env):
         if self.residual_scale > 0.5:
             raise ValueError(f"residual_scale must be a real number in (0, 0.5] (m, the largest offset of the "
                              f"handle from the plan's path per axis), got {residual_scale!r}")
+        self.residual_deadzone = check.in_range("residual_deadzone", residual_deadzone, 0.0, 0.9)
+        if self.residual_deadzone > 0.0 and self.action_base is None:
+            raise ValueError(f"residual_deadzone={residual_deadzone!r} needs residual actions: pass "
+                             "action_base='scripted' (allowed: residual_deadzone in [0.0, 0.9] with "
+                             "action_base='scripted', or 0.0 with action_base=None)")
         self.obs_frame = check.choice("obs_frame", obs_frame, OBS_FRAMES)
         self.cfg = cfg = TaskConfig.from_kwargs(**kwargs)
         self.render_mode = render_mode
@@ -403,7 +412,7 @@ class ClothDragEnv(gym.Env):
                 a = np.zeros(3)  # the plan alone until its last waypoint
             a, self._plan_ref, self._plan_index = task.residual_action(
                 a, self.state.x[h], self._plan_ref, self._plan_index, self._plans[self._variation],
-                self.residual_scale, cfg)
+                self.residual_scale, cfg, self.residual_deadzone)
         velocity = task.action_to_velocity(a, self.state.x[h], cfg)
         wind = None
         if self._wind is not None:

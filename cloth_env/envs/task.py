@@ -308,18 +308,30 @@ def scripted_waypoints_of(cfgs) -> np.ndarray:
     return np.stack([scripted_waypoints(c) for c in cfgs])
 
 
+def residual_offset(action: np.ndarray, deadzone: float = 0.0) -> np.ndarray:
+    """The residual in [-1, 1] per axis that an action asks for: ``clip(action, -1, 1)``, with
+    each component inside ``±deadzone`` mapped to exactly 0 and the rest rescaled to keep the
+    full range (``sign(a) · (|a| − deadzone) / (1 − deadzone)``). A dead zone lets a policy
+    whose mean is merely near zero replay the plan exactly."""
+    a = np.clip(action, -1.0, 1.0)
+    if deadzone > 0.0:
+        a = np.sign(a) * np.maximum(np.abs(a) - deadzone, 0.0) / (1.0 - deadzone)
+    return a
+
+
 def residual_action(action: np.ndarray, handle: np.ndarray, ref: np.ndarray, index: np.ndarray,
-                    waypoints: np.ndarray, scale: float, cfg: TaskConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    waypoints: np.ndarray, scale: float, cfg: TaskConfig,
+                    deadzone: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Executed action of a residual policy (``action_base="scripted"``): the plan
     (:func:`scripted_action` at ``cfg.scripted_speed``) moves a *reference* handle ``ref`` that
     starts where the handle starts and follows the plan alone; the action places the real
-    ``handle`` at ``ref + scale · clip(action, -1, 1)`` (m) after the step, as fast as
-    ``max_handle_speed`` allows. Zero actions replay the plan. Shapes as :func:`scripted_action`;
+    ``handle`` at ``ref + scale · residual_offset(action, deadzone)`` (m) after the step, as fast
+    as ``max_handle_speed`` allows. Zero actions replay the plan. Shapes as :func:`scripted_action`;
     returns (action in [-1, 1]³, new reference handle, new index)."""
     base, index = scripted_action(ref, index, waypoints, cfg.scripted_speed, cfg)
     step = cfg.max_handle_speed * cfg.dt
     ref = ref + base * step
-    goal = ref + scale * np.clip(action, -1.0, 1.0)
+    goal = ref + scale * residual_offset(action, deadzone)
     return np.clip((goal - handle) / step, -1.0, 1.0), ref, index
 
 

@@ -63,7 +63,7 @@ class ClothDragVectorEnv(VectorEnv):
         **kwargs: as :class:`~cloth_env.envs.cloth_drag.ClothDragEnv` (``observe_velocities``,
             ``observe_sphere``, ``terminate_on_success``, ``horizon``, ``observe_time``,
             ``render_size``, ``target``, ``variations``, ``num_variations``, ``variation_space``,
-            ``observe_material``, ``observe_target``, ``obs_mode``, ``obs_frame``, ``action_base``, ``residual_scale``, ``residual_after_plan`` and every field of :class:`~cloth_env.envs.task.TaskConfig`),
+            ``observe_material``, ``observe_target``, ``obs_mode``, ``obs_frame``, ``action_base``, ``residual_scale``, ``residual_after_plan``, ``residual_deadzone`` and every field of :class:`~cloth_env.envs.task.TaskConfig`),
             the same for every sub-env; with variations each sub-env draws its own scenes.
     """
 
@@ -76,7 +76,8 @@ class ClothDragVectorEnv(VectorEnv):
                  variation_space=None, observe_material: bool = False, obs_mode: str = "positions",
                  image_size: tuple[int, int] = (64, 64), camera=None, image_state: str | None = None,
                  obs_frame: str = "world", observe_target: bool = False, action_base: str | None = None,
-                 residual_scale: float = 0.05, residual_after_plan: bool = False, **kwargs) -> None:
+                 residual_scale: float = 0.05, residual_after_plan: bool = False,
+                 residual_deadzone: float = 0.0, **kwargs) -> None:
         self.num_envs = b = check.integer("num_envs", num_envs, 1, 65_536)
         if max_episode_steps is None:
             spec = registry.get(ENV_ID)
@@ -95,7 +96,8 @@ class ClothDragVectorEnv(VectorEnv):
                                          image_size=image_size, camera=camera, image_state=image_state,
                                          obs_frame=obs_frame, observe_target=observe_target,
                                          action_base=action_base, residual_scale=residual_scale,
-                                         residual_after_plan=residual_after_plan, **kwargs)
+                                         residual_after_plan=residual_after_plan,
+                                         residual_deadzone=residual_deadzone, **kwargs)
         self.cfg, self.scene, self.model, self.target = twin.cfg, twin.scene, twin.model, twin.target
         self.render_mode = render_mode
         self.metadata = {**twin.metadata, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -128,7 +130,7 @@ class ClothDragVectorEnv(VectorEnv):
         self._velocities = twin.observe_velocities
         self.horizon, self._time = twin.horizon, twin.observe_time
         self._plans, self._residual_scale = twin._plans, twin.residual_scale
-        self._after_plan = twin.residual_after_plan
+        self._after_plan, self._deadzone = twin.residual_after_plan, twin.residual_deadzone
         self._plan_index = np.zeros(b, dtype=np.int64)
         self._plan_ref = np.zeros((b, 3))
 
@@ -215,7 +217,7 @@ class ClothDragVectorEnv(VectorEnv):
                 a = np.where((self._plan_index < self._plans.shape[-2])[:, None], 0.0, a)
             a, self._plan_ref, self._plan_index = task.residual_action(
                 a, x[:, self.model.handle], self._plan_ref, self._plan_index, self._plans[self._variation],
-                self._residual_scale, cfg)
+                self._residual_scale, cfg, self._deadzone)
         velocity = task.action_to_velocity(a, x[:, self.model.handle], cfg)
         if rows.size:
             velocity[rows] = task.offset_velocity(offset, cfg)
