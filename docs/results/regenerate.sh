@@ -66,6 +66,7 @@ run scene_profile_reslr $W --md $R/scene_profile_reslr.md -- python docs/example
 run scene_profile_reslr2 $W --md $R/scene_profile_reslr2.md -- python docs/examples/scene_profile.py docs/ppo_v1_resap_heldout.json docs/ppo_v1_reslr_heldout.json docs/ppo_v1_reslr2_heldout.json docs/ppo_v1_reslrnk_heldout.json
 run scene_profile_reslrnk $W --md $R/scene_profile_reslrnk.md -- python docs/examples/scene_profile.py docs/ppo_v1_reslr_heldout.json docs/ppo_v1_reslrnk_heldout.json
 run scene_profile_ressc $W --md $R/scene_profile_ressc.md -- python docs/examples/scene_profile.py docs/ppo_v1_reslr_heldout.json docs/ppo_v1_ressc_heldout.json
+run scene_profile_resdz $W --md $R/scene_profile_resdz.md -- python docs/examples/scene_profile.py docs/ppo_v1_reslr_heldout.json docs/ppo_v1_ressc_heldout.json docs/ppo_v1_resdz_heldout.json
 # These need the local runs (runs/ is not kept): the commands are on the performance and training pages.
 run policy_end $W --md $R/policy_end_fast.md -- python docs/examples/policy_end.py runs/diag_def0 runs/ppo_nf0 runs/ppo_nf1 --episodes 20 --env-kwargs substep_bound=spectral substep_safety=0.9 dtype=float32
 run policy_end_def $W --md $R/policy_end_def.md -- python docs/examples/policy_end.py runs/diag_def0 runs/ppo_nf0 --episodes 20 --env-kwargs substep_bound=gershgorin substep_safety=0.5 dtype=float64
@@ -94,6 +95,10 @@ run reslrnk_stats $W --md $R/ppo_v1_reslrnk_train_stats.md -- python docs/exampl
 run reslrnk_updates $W --md $R/ppo_update_size_reslrnk.md -- python docs/examples/ppo_update_size.py runs/ppo_v1reslrnk_s0 runs/ppo_v1reslrnk_s1 runs/ppo_v1reslrnk_s2
 run ressc_stats $W --md $R/ppo_v1_ressc_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1_ressc_s0 runs/ppo_v1_ressc_s1 runs/ppo_v1_ressc_s2
 run ressc_updates $W --md $R/ppo_update_size_ressc.md -- python docs/examples/ppo_update_size.py runs/ppo_v1_ressc_s0 runs/ppo_v1_ressc_s1 runs/ppo_v1_ressc_s2
+run resdz_stats $W --md $R/ppo_v1_resdz_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1_resdz_s0 runs/ppo_v1_resdz_s1 runs/ppo_v1_resdz_s2
+run resdz_updates $W --md $R/ppo_update_size_resdz.md -- python docs/examples/ppo_update_size.py runs/ppo_v1_resdz_s0 runs/ppo_v1_resdz_s1 runs/ppo_v1_resdz_s2
+run residual_offsets $W --md $R/residual_offsets.md -- env NUMBA_NUM_THREADS=2 python docs/examples/residual_offsets.py runs/ppo_v1_ressc_s0 runs/ppo_v1_ressc_s1 runs/ppo_v1_ressc_s2 runs/ppo_v1_resdz_s0 runs/ppo_v1_resdz_s1 runs/ppo_v1_resdz_s2 --scenes 40 --deadzone 0.1
+run residual_offsets_train $W --md $R/residual_offsets_train.md -- env NUMBA_NUM_THREADS=1 python docs/examples/residual_offsets.py runs/ppo_v1_ressc_s0 runs/ppo_v1_ressc_s1 runs/ppo_v1_ressc_s2 --split train --scenes 40 --deadzone 0.1
 run drape_shift $W --md $R/drape_shift.md -- python docs/examples/drape_shift.py
 run target_predictability $W --md $R/target_predictability.md -- python docs/examples/target_predictability.py
 run ex_sim     $W --md $R/simulator_quickstart.md --code -- python docs/examples/simulator_quickstart.py
