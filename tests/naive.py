@@ -131,17 +131,51 @@ def collide(x, v, inv_mass, colliders):
             raise TypeError(f"unknown collider {c!r}")
 
 
+# -- strain limiting -------------------------------------------------------------------------------
+def limit_strain(x, v, alive, springs, rest, inv_mass, limit, h):
+    """One Jacobi sweep of the strain limiter (Provot 1995).
+
+    Every live spring longer than ``(1 + limit) L0`` would move each end toward the other by its
+    inverse-mass share of the excess: end a by ``w_a e u`` with ``e = excess / (w_a + w_b)``,
+    ``u`` the unit vector to b. Each particle moves by the mean of its springs' moves weighted by
+    their ``e``, and its velocity changes by that move over ``h``. Returns new ``(x, v)``."""
+    a, b = springs[:, 0], springs[:, 1]
+    d = x[b] - x[a]
+    length = np.linalg.norm(d, axis=1)
+    excess = length - (1.0 + limit) * rest
+    w = inv_mass[a] + inv_mass[b]
+    over = (excess > 0.0) & (alive > 0.0) & (w > 0.0)
+    e = np.zeros(len(springs))
+    e[over] = excess[over] / w[over]
+    u = np.zeros_like(d)
+    u[over] = d[over] / length[over, None]
+    weighted = np.zeros_like(x)  # Σ e · (move of the end) / w_end
+    np.add.at(weighted, a, (e * e)[:, None] * u)
+    np.add.at(weighted, b, -(e * e)[:, None] * u)
+    total = np.zeros(len(x))
+    np.add.at(total, a, e)
+    np.add.at(total, b, e)
+    safe = np.where(total > 0.0, total, 1.0)
+    dx = np.where((total > 0.0)[:, None], inv_mass[:, None] * weighted / safe[:, None], 0.0)
+    return x + dx, v + dx / h
+
+
 # -- integration -----------------------------------------------------------------------------------
 def substep(x, v, alive, model, h, gravity, drag=None, wind_per_mass=None, colliders=(),
-            max_force=None, max_strain=None):
+            max_force=None, max_strain=None, strain_limit=None, sweeps=4):
     """One semi-implicit Euler substep, the report's loop: springs (and tearing) at the current
     state, ``v += h F/m``, ``x += h v``, contacts. Kinematic particles (inverse mass 0) keep their
-    velocity. Returns new ``(x, v, alive)``."""
+    velocity. With ``strain_limit``, ``sweeps`` sweeps of :func:`limit_strain` come between the
+    integration and the contacts. Returns new ``(x, v, alive)``."""
     fs, alive = spring_forces(x, v, alive, model.springs, model.rest_length, model.stiffness,
                               model.damping, max_force, max_strain)
     f = particle_forces(x, v, fs, model.springs, model.mass, gravity, drag, wind_per_mass)
     v = v + h * model.inv_mass[:, None] * f
     x = x + h * v
+    if strain_limit is not None:
+        for _ in range(sweeps):
+            x, v = limit_strain(x, v, alive, model.springs, model.rest_length, model.inv_mass,
+                                strain_limit, h)
     collide(x, v, model.inv_mass, colliders)
     return x, v, alive
 
@@ -152,9 +186,11 @@ def wind_per_mass(scene, force_density):
     return np.asarray(force_density, float) * (m.width * m.height) / m.total_mass
 
 
-def control_step(scene, x, v, alive, dt, substeps, handle_velocity=(0.0, 0.0, 0.0), wind=None):
+def control_step(scene, x, v, alive, dt, substeps, handle_velocity=(0.0, 0.0, 0.0), wind=None,
+                 strain_limit=None, sweeps=4):
     """One control step of one cloth: pins get v = 0, the handle the commanded velocity, then
-    ``substeps`` substeps of ``dt / substeps``. ``wind`` overrides the scene's mean force density.
+    ``substeps`` substeps of ``dt / substeps``. ``wind`` overrides the scene's mean force density;
+    ``strain_limit``, ``sweeps``: the strain limiter (:func:`substep`).
     Returns ``(x, v, alive, torn)``."""
     m = scene.model
     x, v = np.array(x, float), np.array(v, float)
@@ -172,7 +208,7 @@ def control_step(scene, x, v, alive, dt, substeps, handle_velocity=(0.0, 0.0, 0.
     h = dt / substeps
     for _ in range(substeps):
         x, v, alive = substep(x, v, alive, m, h, scene.gravity, scene.drag, w, scene.colliders,
-                              max_force, max_strain)
+                              max_force, max_strain, strain_limit, sweeps)
     return x, v, alive, int(round(n_alive - alive.sum()))
 
 

@@ -118,6 +118,11 @@ BAD_TASK = {
     "substep_bound": _choice("eigen"),
     "substep_safety": [("0.5", T), (True, T), (None, T), (0.0, V), (1.5, V), (NAN, V)],
     "dtype": _choice("float16") + [(np.float32, T), ("float32", V, {"integrator": "verlet"})],
+    "strain_limit": [("0.1", T), (True, T), ([0.1], T), (0.0, V), (-0.1, V), (11.0, V), (NAN, V), (INF, V),
+                     (0.1, V, {"integrator": "verlet"})],
+    # a count in [1, 100], and None without strain_limit (4: given alone)
+    "strain_limit_sweeps": [("3", T), (3.0, T), (True, T), (0, V, {"strain_limit": 0.1}),
+                            (101, V, {"strain_limit": 0.1}), (4, V)],
     "max_handle_speed": _positive(),
     "workspace_low": _vec3() + [((-1.0, -1.0, -0.1), V), ((1.0, 1.0, 1.0), V)],  # below ground; not < high
     "workspace_high": _vec3() + [((0.3, 0.75, 0.9), V), ((-1.0, -1.0, 0.5), V)],  # excludes the handle; < low
@@ -141,7 +146,9 @@ FIELDS_WITHOUT_RANGE = {"sphere"}  # True/False: nothing is out of range
 # get the NumPy version of their default.
 GOOD_TASK_OPTIONAL = {"wind": (np.array([0.0, 0.5, 0.0], np.float32), tuple), "substeps": (np.int32(40), int),
                       "reward_scale": (np.float32(0.04), float), "ground_friction": (np.float32(0.5), float),
-                      "max_strain": (np.float64(1.5), float), "handle_reach": (np.float32(0.45), float)}
+                      "max_strain": (np.float64(1.5), float), "handle_reach": (np.float32(0.45), float),
+                      "strain_limit": (np.float32(0.05), float),
+                      "strain_limit_sweeps": (np.int16(2), int, {"strain_limit": 0.05})}  # (, other fields)
 
 
 def _numpy_version(value):
@@ -169,10 +176,10 @@ def test_task_config_accepts_numpy_scalars(field):
     default = getattr(TaskConfig(), field)
     if default is None:
         assert field in GOOD_TASK_OPTIONAL, f"add a valid NumPy value of {field} to GOOD_TASK_OPTIONAL"
-        value, expected_type = GOOD_TASK_OPTIONAL[field]
+        value, expected_type, *others = GOOD_TASK_OPTIONAL[field]
     else:
-        value, expected_type = _numpy_version(default), type(default)
-    cfg = TaskConfig(**{field: value})
+        value, expected_type, others = _numpy_version(default), type(default), []
+    cfg = TaskConfig(**{field: value}, **(others[0] if others else {}))
     got = getattr(cfg, field)
     assert type(got) is expected_type  # stored as Python types: hashable, exact repr
     if isinstance(got, tuple):
@@ -443,6 +450,10 @@ BAD_SOLVER = {
     "chebyshev_rho": [("0.5", T), (True, T), (-0.1, V), (1.0, V), (NAN, V), (0.5, V)],  # 0.5: not projective
     "dtype": _choice("float16") + [(np.float32, T), ("float32", V, {"integrator": "verlet"}),
                                    Bad("float32", V, {"scene": "non-grid"})],  # needs the grid path
+    "strain_limit": [("0.1", T), (True, T), (0.0, V), (-0.1, V), (11.0, V), (NAN, V),
+                     (0.1, V, {"integrator": "verlet"}), Bad(0.1, V, {"scene": "non-grid"})],
+    "strain_limit_sweeps": [("3", T), (3.0, T), (True, T), (0, V, {"strain_limit": 0.1}),
+                            (101, V, {"strain_limit": 0.1}), (4, V)],  # 4: without strain_limit
 }
 SOLVER_WITHOUT_RANGE = {"scene", "allow_unstable", "params"}  # params: ClothParams checks its own fields
 BAD_CLOTH_STATE = {  # ClothState(x, v, alive, t) of the 6 × 6 cloth (36 particles)

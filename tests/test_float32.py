@@ -142,7 +142,7 @@ def test_no_float64_in_the_float32_kernels():
     # (None), so look for this step's variant and check that no float32 variant mixes in doubles.
     def dtype_of(t):  # gravity, wind: an array or None; drag: a scalar
         return getattr(t, "dtype", t)
-    mixes = [(dtype_of(s[24]), s[25], dtype_of(s[26])) for s in sigs]
+    mixes = [(dtype_of(s[25]), s[26], dtype_of(s[27])) for s in sigs]
     assert (numba.float32,) * 3 in mixes, mixes  # gravity, drag, wind of this step
     assert all(t in (numba.float32, numba.none) for m in mixes for t in m), mixes
     # Both passes, with tearing, drag, wind and every collider kind: no double anywhere, and

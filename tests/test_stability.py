@@ -54,3 +54,16 @@ def test_soak_runs_at_least_the_steps_asked_and_counts_nothing_bad():
     t = r["totals"]
     assert t["steps"] == 7 * len(POLICIES) >= 25  # 25 / 4 policies rounds up to 7 each
     assert t["episodes"] >= len(POLICIES) and t["bad_obs"] == t["out_of_space"] == t["bad_reward"] == 0
+
+
+def test_soak_with_the_strain_limit_counts_nothing_bad():
+    """The adversarial policies (yanks, bang-bang, corner holds) on v1's scene with a 2 % strain
+    limit at the fast setting: the limiter's projection must never make the state non-finite."""
+    from cloth_env._versions import V1_SCENE
+    from cloth_env.bench.soak import soak
+
+    scene = {**V1_SCENE, "rows": 8, "cols": 8, "max_handle_speed": 0.5, "strain_limit": 0.02,
+             "substep_bound": "spectral", "substep_safety": 0.9, "dtype": "float32", "max_episode_steps": 40}
+    t = soak(480, {"strain limit": scene}, seed0=11, log=lambda *a: None)["totals"]
+    assert t["steps"] >= 480 and t["episodes"] >= 12
+    assert t["bad_obs"] == t["out_of_space"] == t["bad_reward"] == t["diverged"] == 0, t

@@ -52,8 +52,8 @@ def test_make_vec_vector_entry_point_returns_native_env():
 # KW is deliberately tear-prone (that is what makes terminations happen), target included.
 @pytest.mark.filterwarnings("ignore:ClothDrag.*tore in the scripted reference")
 @pytest.mark.parametrize("extra", [{}, dict(reward_mode="log_progress", horizon=5, observe_time=True),
-                                   dict(integrator="verlet")],
-                         ids=["default", "progress_horizon", "verlet"])  # progress: needs the previous step
+                                   dict(integrator="verlet"), dict(strain_limit=0.05, strain_limit_sweeps=3)],
+                         ids=["default", "progress_horizon", "verlet", "strain_limit"])  # progress: needs the previous step
 # (verlet: no per-cloth steps, so autoresets run the start motion on separate reset solvers)
 def test_same_as_sync_vector_env_across_autoresets_terminations_and_instability(extra):
     n, steps = 4, 7

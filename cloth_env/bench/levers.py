@@ -11,8 +11,10 @@ evaluation) is measured against the code before it.
 Each row also gives the configuration's target drape (the scripted episode): its largest spring
 strain, whether that episode tore a spring, and its error against a fine reference (the same
 episode with semi-implicit Euler in float64 at ``--fine-substeps`` substeps, or more if its
-stability needs them), mean and max over particles. The same command with ``--configs`` makes the
-stiff-cloth table (integrators and stiffness as env kwargs).
+stability needs them), mean and max over particles, and the median and 99th percentile of the
+largest spring strain over every env step of one untimed pass of the random actions. The same
+command with ``--configs`` makes the stiff-cloth table (integrators, stiffness and the strain
+limiter as env kwargs).
 
     python -m cloth_env.bench.levers --quick
     python -m cloth_env.bench.levers --tree "before lever 3=33c0922" --md docs/results/levers.md
@@ -64,8 +66,10 @@ def _worker(env_id: str, kwargs: dict, num_envs: int, steps: int, fine_substeps:
     rng = np.random.default_rng(0)
     low, high = venv.single_action_space.low, venv.single_action_space.high
     actions = [rng.uniform(low, high, (num_envs,) + low.shape).astype(np.float32) for _ in range(steps)]
-    for a in actions[: max(1, steps // 10)]:  # warm-up (JIT cache load, first autoresets)
-        venv.step(a)
+    strain = []  # the largest live spring strain of every env step: how far random actions stretch it
+    for a in actions:  # one untimed pass: warm-up (JIT cache load, first autoresets) and strain
+        strain.append(venv.step(a)[4]["max_strain"])
+    strain = np.concatenate(strain)
     u = venv.unwrapped
     cfg = u.cfg
     drape = task.reference_drape(cfg)
@@ -79,7 +83,8 @@ def _worker(env_id: str, kwargs: dict, num_envs: int, steps: int, fine_substeps:
     length = np.linalg.norm(drape[m.springs[:, 1]] - drape[m.springs[:, 0]], axis=-1)
     info = dict(substeps=int(u.solver.substeps), drape_err_mean_mm=1e3 * float(err.mean()),
                 drape_err_max_mm=1e3 * float(err.max()), fine_substeps=int(fine_cfg.substeps),
-                strain=float(np.max(length / m.rest_length - 1.0)), torn=torn)
+                strain=float(np.max(length / m.rest_length - 1.0)), torn=torn,
+                random_strain=[float(q) for q in np.percentile(strain, [50, 99])])
     print(json.dumps(info), flush=True)
     for line in sys.stdin:
         if line.strip() == "quit":
@@ -179,14 +184,17 @@ def main(argv=None) -> None:
           "target drape: the scripted episode; its error against the same episode with semi-implicit "
           f"Euler (float64) at ≥ {args.fine_substeps} substeps.\n")
     print(f"| configuration | env kwargs | substeps | env-steps/s | vs {procs[0].label} | "
-          "target: max strain | target: tore? | drape error mean / max (mm) |")
-    print("|---|---|---|---|---|---|---|---|")
+          "target: max strain | target: tore? | drape error mean / max (mm) | random actions: strain "
+          "median / p99 |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for p, (label, tree, kw) in zip(procs, configs):
         rate = args.num_envs * args.steps / float(np.median(p.times))
         kws = ", ".join(f"{k}={v!r}" for k, v in kw.items()) or "—"
         print(f"| {label} | {kws} | {p.info['substeps']} | {rate:,.0f} | {rate / base:.2f}× | "
               f"{100 * p.info['strain']:.1f} % | {'yes' if p.info['torn'] else 'no'} | "
-              f"{p.info['drape_err_mean_mm']:.2f} / {p.info['drape_err_max_mm']:.2f} |")
+              f"{p.info['drape_err_mean_mm']:.2f} / {p.info['drape_err_max_mm']:.2f} | "
+              + (" / ".join(f"{100 * q:.1f} %" for q in p.info["random_strain"])
+                 if "random_strain" in p.info else "—") + " |")
     run.finish(args.md)
 
 

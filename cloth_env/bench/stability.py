@@ -291,11 +291,21 @@ def main(argv=None) -> None:
     ap.add_argument("--safety", type=float, default=0.5,
                     help="fraction of the stability bound used by the extreme cases, in (0, 1]")
     ap.add_argument("--integrators", nargs="+", choices=list(INTEGRATORS), default=list(INTEGRATORS))
+    ap.add_argument("--strain-limit", type=float, default=None,
+                    help="the extreme cases with Solver(strain_limit=...); needs --integrators semi_implicit "
+                         "and --cases-only")
     add_md_argument(ap)
     args = ap.parse_args(argv)
     if not 0.0 < args.safety <= 1.0:
         ap.error(f"--safety must be in (0, 1], got {args.safety}")
     CASE_SOLVER_KW.update(bound=args.bound, safety=args.safety)
+    if args.strain_limit is not None:
+        if args.integrators != ["semi_implicit"] or not args.cases_only:
+            ap.error("--strain-limit needs --integrators semi_implicit --cases-only (the limiter is on the "
+                     "semi-implicit stencil path; the stability map sweeps other settings)")
+        if not 0.0 < args.strain_limit <= 10.0:
+            ap.error(f"--strain-limit must be in (0, 10], got {args.strain_limit}")
+        CASE_SOLVER_KW.update(strain_limit=args.strain_limit)
     run = Run("cloth_env.bench.stability", argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -341,6 +351,8 @@ def _map_section(ks, hs, names, out: Path, threads: str) -> list[str]:
 def _cases_section(names, bound: str, safety: float) -> list[str]:
     setting = ("default substeps" if (bound, safety) == ("gershgorin", 0.5)
                else f"substeps from the {bound} bound at safety {safety}")
+    if CASE_SOLVER_KW.get("strain_limit") is not None:
+        setting += f", strain limit {CASE_SOLVER_KW['strain_limit']:g}"
     lines = [f"Extreme cases ({setting}; xpbd 40 substeps per 0.05 s):", "",
              "| case | criterion | " + " | ".join(names) + " |", "|---" * (len(names) + 2) + "|"]
     for case, fn in CASES.items():

@@ -189,7 +189,8 @@ class ClothDragEnv(gym.Env):
     ``mass``, ``pin_height``, spring ``stiffness``/``damping`` per family, ``sphere_center``,
     ``sphere_radius``, ``friction``, tearing ``max_force``, ``drag``, ``wind``/``gust_std``/
     ``gust_tau``, ``dt``, ``substeps``, ``integrator``, ``substep_bound``, ``substep_safety``,
-    ``dtype``, ``max_handle_speed``, workspace, start noise, reward weights), plus ``observe_velocities``,
+    ``dtype``, ``strain_limit``/``strain_limit_sweeps``, ``max_handle_speed``, workspace, start
+    noise, reward weights), plus ``observe_velocities``,
     ``observe_target`` (the goal, as in goal-conditioned tasks: each scene's own target drape), ``observe_sphere``,
     ``terminate_on_success``, ``horizon``, ``observe_time``, ``obs_frame`` (``"world"`` or ``"sphere"``), ``render_size`` (W, H pixels), ``target`` (an (N, 3) array that
     replaces the scripted target drape), ``action_base`` (None or ``"scripted"``: residual
@@ -209,6 +210,9 @@ class ClothDragEnv(gym.Env):
     ``integrator=`` (e.g. ``"xpbd"`` for a near-inextensible cloth). Together the first two make the
     native vector env ≈ 4× faster. The target drape is always computed with the env's own
     settings, so scores stay comparable within one setting, not across settings.
+    ``strain_limit`` (e.g. 0.02: no spring stretches more than about 2 %) makes a soft cloth
+    behave like a near-inextensible one at its soft substeps (:class:`~cloth_env.sim.Solver`;
+    the docs' stiff-cloth section measures it against 100× the stiffness).
 
     ## Variations
     ``variations="train"`` / ``"test"`` draws a scene per reset from a fixed set of scene
@@ -238,8 +242,9 @@ class ClothDragEnv(gym.Env):
       ``ground_friction``, ``max_strain``, ``scripted_plan``/``handle_reach``. With
       ``observe_sphere`` the sphere is now observed as centre and radius (4 values, was 3).
       ``obs_frame`` (default ``"world"``, unchanged), ``observe_target`` and ``action_base``
-      / ``residual_after_plan`` (default off) work with both ids, and so does
-      ``residual_deadzone`` (default 0, added later without changing either id's defaults).
+      / ``residual_after_plan`` (default off) work with both ids, and so do
+      ``residual_deadzone`` (default 0) and ``strain_limit`` (default None: off), added later
+      without changing either id's defaults.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}

@@ -78,6 +78,8 @@ class TaskConfig:
     substep_bound: str = "gershgorin"  # ω_max estimate for substeps=None: "gershgorin" | "spectral"
     substep_safety: float = 0.5  # fraction of the integrator's stability bound used, in (0, 1]
     dtype: str = "float64"  # kernel precision, "float64" | "float32" (semi_implicit only); states stay float64
+    strain_limit: float | None = None  # largest spring strain the solver lets stand (Solver.strain_limit); None = off
+    strain_limit_sweeps: int | None = None  # the strain limiter's Jacobi sweeps per substep; None = the solver's 4
     max_handle_speed: float = 2.0
     workspace_low: tuple = (-0.25, -0.25, 0.02)
     workspace_high: tuple = (0.75, 0.75, 0.9)
@@ -143,6 +145,14 @@ class TaskConfig:
         if self.dtype != "float64" and self.integrator != "semi_implicit":
             raise ValueError(f"dtype={self.dtype!r} needs integrator='semi_implicit', got "
                              f"integrator={self.integrator!r}; use dtype='float64'")
+        set_("strain_limit", check.in_range("strain_limit", self.strain_limit, 1e-6, 10.0, none=True))
+        set_("strain_limit_sweeps", check.integer("strain_limit_sweeps", self.strain_limit_sweeps, 1, 100,
+                                                  none=True))
+        if self.strain_limit_sweeps is not None and self.strain_limit is None:
+            raise ValueError(f"strain_limit_sweeps must be None without strain_limit, got {self.strain_limit_sweeps!r}")
+        if self.strain_limit is not None and self.integrator != "semi_implicit":
+            raise ValueError(f"strain_limit needs integrator='semi_implicit', got integrator={self.integrator!r}; "
+                             "use strain_limit=None")
         set_("ground_friction", check.non_negative("ground_friction", self.ground_friction,
                                                    allow_inf=True, none=True))
         check.choice("scripted_plan", self.scripted_plan, SCRIPTED_PLANS)
@@ -192,7 +202,8 @@ def make_solver(cfg: TaskConfig, scene: Scene | None = None, batch: int | None =
     ``params``/``substeps``: per-cloth parameters and the step count of a variation set."""
     return Solver(scene or build_scene(cfg), dt=cfg.dt, substeps=substeps or cfg.substeps,
                   integrator=cfg.integrator, batch=batch, on_nonfinite="flag", params=params,
-                  bound=cfg.substep_bound, safety=cfg.substep_safety, dtype=cfg.dtype)
+                  bound=cfg.substep_bound, safety=cfg.substep_safety, dtype=cfg.dtype,
+                  strain_limit=cfg.strain_limit, strain_limit_sweeps=cfg.strain_limit_sweeps)
 
 
 def clip_handle_velocity(handle: np.ndarray, velocity: np.ndarray, cfg: TaskConfig) -> np.ndarray:

@@ -285,7 +285,8 @@ def simulate(base: TaskConfig, space: VariationSpace, cand: dict, substeps: int,
     rows = np.tile(np.arange(b), r)  # run j of candidate i is batch row j·b + i
     # The set's substeps come from base.substep_bound, so the stability check must use it too.
     solver = Solver(scene, dt=base.dt, substeps=substeps, integrator=base.integrator, batch=b * r,
-                    params=proto.cloth_params(rows), on_nonfinite="flag", bound=base.substep_bound)
+                    params=proto.cloth_params(rows), on_nonfinite="flag", bound=base.substep_bound,
+                    strain_limit=base.strain_limit, strain_limit_sweeps=base.strain_limit_sweeps)
     state = solver.make_state()
     state.x[:, :, 2] += (cand["pin_height"] - base.pin_height)[rows, None]  # pin height moves the cloth
     wind = cand["wind"][rows] if scene.wind is not None else None

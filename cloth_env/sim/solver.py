@@ -76,6 +76,11 @@ INTEGRATORS: dict[str, IntegratorSpec] = {
 #: Allowed ``Solver(dtype=...)``: the precision of the buffers and arithmetic of the kernels.
 DTYPES = ("float64", "float32")
 
+#: Default Jacobi sweeps of the strain limiter per substep (``Solver(strain_limit_sweeps=None)``):
+#: on ClothDrag-v1 at a 2 % limit, 4 sweeps hold the target drape at 2.1 % (docs: stiff cloth).
+STRAIN_LIMIT_SWEEPS = 4
+
+
 
 @functools.lru_cache(maxsize=4096)
 def _limit(stability: Callable[[float, float], float], omega: float, c: float) -> float:
@@ -172,6 +177,20 @@ class Solver:
             every float32 is a float64), so states, observations and diagnostics keep their
             types. float32 needs ``integrator="semi_implicit"`` on a grid cloth (the stencil
             path); other combinations raise ``ValueError``.
+        strain_limit: largest strain ``(|d| - L0)/L0`` a spring is let keep, a float in
+            [1e-6, 10], or ``None`` (off, the default). After each substep's integration, every
+            live spring longer than ``(1 + strain_limit) L0`` is pulled back toward it (Provot
+            1995, "Deformation constraints in a mass-spring model"): its ends move by their
+            inverse-mass shares of the excess, each particle by the mean over its over-stretched
+            springs, velocities corrected alike; contacts follow. It caps the stretch of a soft
+            cloth, so a cloth that stretches a few percent needs the substeps of its soft
+            springs instead of stiff ones. A stretch the sweeps cannot remove (the handle
+            dragged beyond the cloth's reach) stays; tearing still applies. Needs
+            ``integrator="semi_implicit"`` on a grid cloth (the stencil path).
+        strain_limit_sweeps: Jacobi sweeps of the strain limiter per substep, an int in
+            [1, 100], or ``None``: :data:`STRAIN_LIMIT_SWEEPS` (4). Each sweep costs about a
+            quarter of a substep; more sweeps hold a small limit more closely. Only with
+            ``strain_limit``.
     """
 
     def __init__(self, scene: Scene, dt: float = 0.05, *, substeps: int | None = None,
@@ -179,7 +198,8 @@ class Solver:
                  allow_unstable: bool = False, on_nonfinite: str = "raise",
                  params: ClothParams | None = None, bound: str = "gershgorin",
                  iterations: int | None = None, chebyshev_rho: float | None = None,
-                 dtype: str = "float64") -> None:
+                 dtype: str = "float64", strain_limit: float | None = None,
+                 strain_limit_sweeps: int | None = None) -> None:
         check.instance("scene", scene, Scene, "a Scene")
         check.choice("integrator", integrator, sorted(INTEGRATORS))
         self.dtype = check.choice("dtype", dtype, DTYPES)
@@ -189,6 +209,16 @@ class Solver:
                              f"got integrator={integrator!r}; use dtype='float64' for {integrator}")
         check.choice("bound", bound, _bounds.BOUNDS)
         self.bound = bound
+        self.strain_limit = check.in_range("strain_limit", strain_limit, 1e-6, 10.0, none=True)
+        sweeps = check.integer("strain_limit_sweeps", strain_limit_sweeps, 1, 100, none=True)
+        if sweeps is not None and self.strain_limit is None:
+            raise ValueError(f"strain_limit_sweeps must be None without strain_limit (it sets the strain "
+                             f"limiter's sweeps), got {strain_limit_sweeps!r}")
+        self.strain_limit_sweeps = STRAIN_LIMIT_SWEEPS if sweeps is None else sweeps
+        if self.strain_limit is not None:
+            if integrator != "semi_implicit":
+                raise ValueError(f"strain_limit needs integrator='semi_implicit' (the grid stencil path), "
+                                 f"got integrator={integrator!r}; use strain_limit=None for {integrator}")
         iterations = check.integer("iterations", iterations, 1, 10_000, none=True)
         if chebyshev_rho is not None:
             chebyshev_rho = check.in_range("chebyshev_rho", chebyshev_rho, 0.0, 1.0)
@@ -293,6 +323,9 @@ class Solver:
             raise ValueError(f"dtype={self.dtype!r} needs a grid cloth (build_grid_cloth springs: structural, "
                              "shear, bending) for the stencil path; this model is not one: use "
                              "dtype='float64'")
+        if self._grid is None and self.strain_limit is not None:
+            raise ValueError("strain_limit needs a grid cloth (build_grid_cloth springs: structural, shear, "
+                             "bending) for the stencil path; this model is not one: use strain_limit=None")
         # The kernels' scalars in their precision (the same objects for float64).
         f = self._ftype
         cast = (lambda a: a) if f is np.float64 else (lambda a: None if a is None else f(a))
@@ -300,6 +333,7 @@ class Solver:
         self._k_gravity = self._gravity if f is np.float64 else self._gravity.astype(f)
         self._k_drag, self._k_max_force, self._k_max_strain = map(
             cast, (self._drag, self._max_force, self._max_strain))
+        self._k_stretch = None if self.strain_limit is None else cast(1.0 + self.strain_limit)
         self._sync_colliders()
 
     def _sync_colliders(self) -> None:
@@ -506,7 +540,8 @@ class Solver:
                 wind = wind.astype(self._ftype)
             torn, finite = self._grid.run(self.substeps, self._k_h, x, v, alive, self._k_gravity,
                                           self._k_drag, wind, *self._k_colliders, self._k_max_force,
-                                          self._k_max_strain, steps)
+                                          self._k_max_strain, steps, self._k_stretch,
+                                          self.strain_limit_sweeps)
         else:
             torn_before = st.alive.reshape(b, -1).sum(axis=1) if self._tears else None
             planes, spheres, capsules, boxes = self._colliders

@@ -42,6 +42,8 @@ run stiff      python -m cloth_env.bench.levers --env-id ClothDrag-v1 --repeats 
 # On the 2-core AMD EPYC (AVX2) machine:
 run stiff_amd   env NUMBA_NUM_THREADS=2 python -m cloth_env.bench.levers --env-id ClothDrag-v1 --repeats 5 --configs "$(cat docs/examples/stiff_configs.json)" --md $R/stiff_amd.md
 run stiff50_amd env NUMBA_NUM_THREADS=2 python -m cloth_env.bench.levers --env-id ClothDrag-v1 --repeats 5 --configs "$(cat docs/examples/stiff50_configs.json)" --md $R/stiff50_amd.md
+run stiff_limit_amd env NUMBA_NUM_THREADS=2 python -m cloth_env.bench.levers --env-id ClothDrag-v1 --repeats 5 --configs "$(cat docs/examples/stiff_limit_configs.json)" --md $R/stiff_limit_amd.md
+run cases_limit env NUMBA_NUM_THREADS=2 python -m cloth_env.bench.stability --cases-only --integrators semi_implicit --bound spectral --safety 0.9 --strain-limit 0.02 --out /tmp/stab --md $R/stability_cases_strain_limit.md
 run throughput_fast python -m cloth_env.bench.throughput --backends-only --num-envs 1 4 16 64 --repeats 9 --env-steps 3200 --env-kwargs "$FAST" --md $R/throughput_fast.md
 run precision  python -m cloth_env.bench.precision --md $R/precision.md
 run cases_fast python -m cloth_env.bench.stability --cases-only --bound spectral --safety 0.9 --integrators semi_implicit verlet rk4 explicit_euler --out /tmp/stab --md $R/stability_cases_fast.md
@@ -115,6 +117,7 @@ done
 run rllib_eval python -m agents.evaluate --from-json docs/rllib/eval.json --md $R/rllib_eval.md
 run soak_fast_total $W --md $R/soak_fast_totals.md -- python docs/examples/soak_totals.py docs/soak/fast_seed_0.log docs/soak/fast_seed_1000000.log
 run soak_fast32_total $W --md $R/soak_fast32_totals.md -- python docs/examples/soak_totals.py docs/soak/fast32_seed_0.log docs/soak/fast32_seed_1000000.log
+run soak_limit_total $W --md $R/soak_strain_limit_totals.md -- python docs/examples/soak_totals.py docs/soak/strain_limit_seed_0.log docs/soak/strain_limit_seed_1000000.log
 run ppo_px     python -m agents.evaluate --from-json docs/ppo_px_results.json --md $R/ppo_px_results.md
 run ppo_v1n    python -m agents.evaluate --from-json docs/ppo_v1n_results.json --md $R/ppo_v1n_results.md
 run ppo_nf     python -m agents.evaluate --from-json docs/ppo_nf_results.json --md $R/ppo_nf_results.md

@@ -11,6 +11,11 @@ gathers ``g·d`` from the 12 slots of each particle, integrates and resolves con
 other position/velocity buffer (double buffering: the passes read one buffer and write the other,
 so neighbours never see a half-updated state, and no kernel picks its buffer with an ``if``).
 
+With a strain limit (``Solver(strain_limit=...)``), passes 3 and 4 follow pass 2 in every
+substep: pass 3 measures each slot's excess stretch, pass 4 moves each particle by the weighted
+mean of its springs' corrections, one Jacobi sweep each, ``sweeps`` times; the contacts then move
+from pass 2 to the last pass 4.
+
 The passes are serial ``njit_noalias`` functions (vectorised without a ``prange`` region per
 substep). All substeps of a control step run in one compiled call; a batch of cloths is split
 into groups (one per thread), each group runs all its substeps without synchronisation. Cloths
@@ -98,6 +103,27 @@ def _gather(i, x, g, cols):
             + g[5][i] * (x[i + two * c] - xi) + g[5][i - two * c] * (x[i - two * c] - xi))
 
 
+@njit_fma
+def _store(i, px, py, pz, ux, uy, uz, im, b, planes, spheres, capsules, boxes, xn, yn, zn, vxn, vyn, vzn):
+    """Contacts of particle ``i`` (of cloth ``b``, inverse mass ``im``) at its new state, then
+    the state into the other buffer. Kinematic particles ignore colliders."""
+    if planes is not None or spheres is not None or capsules is not None or boxes is not None:
+        cx, cy, cz, wx, wy, wz = collide_point(px, py, pz, ux, uy, uz, planes, spheres, capsules, boxes, b)
+        free = im > lit(im, 0.0)
+        px = cx if free else px
+        py = cy if free else py
+        pz = cz if free else pz
+        ux = wx if free else ux
+        uy = wy if free else uy
+        uz = wz if free else uz
+    xn[i] = px
+    yn[i] = py
+    zn[i] = pz
+    vxn[i] = ux
+    vyn[i] = uy
+    vzn[i] = uz
+
+
 @njit_noalias
 def _update(lo, hi, cols, x, y, z, vx, vy, vz, g, mass, inv_mass, gravity, h, drag, wind, b,
             planes, spheres, capsules, boxes, xn, yn, zn, vxn, vyn, vzn):
@@ -129,22 +155,79 @@ def _update(lo, hi, cols, x, y, z, vx, vy, vz, g, mass, inv_mass, gravity, h, dr
         px = x[i] + h * ux
         py = y[i] + h * uy
         pz = z[i] + h * uz
-        if planes is not None or spheres is not None or capsules is not None or boxes is not None:
-            cx, cy, cz, wx, wy, wz = collide_point(px, py, pz, ux, uy, uz, planes, spheres, capsules,
-                                                   boxes, b)
-            free = im > lit(im, 0.0)  # kinematic particles ignore colliders
-            px = cx if free else px
-            py = cy if free else py
-            pz = cz if free else pz
-            ux = wx if free else ux
-            uy = wy if free else uy
-            uz = wz if free else uz
-        xn[i] = px
-        yn[i] = py
-        zn[i] = pz
-        vxn[i] = ux
-        vyn[i] = uy
-        vzn[i] = uz
+        _store(i, px, py, pz, ux, uy, uz, im, b, planes, spheres, capsules, boxes, xn, yn, zn, vxn, vyn, vzn)
+
+
+@njit_fma
+def _stretch_slot(i, q, x, y, z, rest, alive, inv_mass, c, e, stretch):
+    """Slot ``i → q`` of the strain limiter. A live spring longer than ``stretch · L0`` moves
+    each end toward the other by its inverse-mass share of the excess: end ``i`` by
+    ``w_i e d/|d|`` with ``e = excess / (w_i + w_q)``. Stores ``e`` (0 for the other springs)
+    and ``c = e · e/|d|``, the move along ``d`` weighted by ``e`` (see :func:`_limit_update`)."""
+    dx = x[q] - x[i]
+    dy = y[q] - y[i]
+    dz = z[q] - z[i]
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    zero = lit(length, 0.0)
+    excess = length - stretch * rest[i]
+    w = inv_mass[i] + inv_mass[q]
+    over = (excess > zero) & (alive[i] > zero) & (w > zero)  # `&`: no branch (excess > 0: |d| > 0)
+    share = excess / w if over else zero
+    e[i] = share
+    c[i] = share * share / length if over else zero
+
+
+@njit_noalias
+def _limit_springs(lo, hi, cols, x, y, z, rest, alive, inv_mass, c, e, stretch):
+    """Pass 3 (strain limiting only) over particles ``lo..hi``: ``c`` and ``e`` of the six slots."""
+    n = np.uint64(cols)
+    one = np.uint64(1)
+    two = np.uint64(2)
+    for i in range(np.uint64(lo), np.uint64(hi)):
+        _stretch_slot(i, i + one, x, y, z, rest[0], alive[0], inv_mass, c[0], e[0], stretch)
+        _stretch_slot(i, i + n, x, y, z, rest[1], alive[1], inv_mass, c[1], e[1], stretch)
+        _stretch_slot(i, i + n + one, x, y, z, rest[2], alive[2], inv_mass, c[2], e[2], stretch)
+        _stretch_slot(i, i + n - one, x, y, z, rest[3], alive[3], inv_mass, c[3], e[3], stretch)
+        _stretch_slot(i, i + two, x, y, z, rest[4], alive[4], inv_mass, c[4], e[4], stretch)
+        _stretch_slot(i, i + two * n, x, y, z, rest[5], alive[5], inv_mass, c[5], e[5], stretch)
+
+
+@njit_fma
+def _slot_sum(i, e, cols):
+    """Sum of ``e`` over the 12 slots of particle ``i`` (its own six and the six ending at it)."""
+    n = np.uint64(cols)
+    one = np.uint64(1)
+    two = np.uint64(2)
+    return (e[0][i] + e[0][i - one] + e[1][i] + e[1][i - n] + e[2][i] + e[2][i - n - one]
+            + e[3][i] + e[3][i - n + one] + e[4][i] + e[4][i - two] + e[5][i] + e[5][i - two * n])
+
+
+@njit_noalias
+def _limit_update(lo, hi, cols, x, y, z, vx, vy, vz, c, e, inv_mass, h, b, planes, spheres, capsules,
+                  boxes, xn, yn, zn, vxn, vyn, vzn):
+    """Pass 4 (strain limiting only): one Jacobi sweep of the projection. A particle moves by the
+    mean of its over-stretched springs' moves, weighted by their size ``e``: summed Jacobi moves
+    overshoot and diverge where a dozen springs pull at once, and a plain mean (Macklin et al.
+    2014) jumps whenever a spring crosses the limit; the weighted mean is continuous and never
+    exceeds the largest single move. The velocity takes the same correction over ``h``, so the
+    stretching motion is removed rather than fought again next substep. Contacts come last
+    (when given: the last sweep), so no particle is left inside a collider."""
+    inv_h = lit(h, 1.0) / h
+    for i in range(np.uint64(lo), np.uint64(hi)):
+        im = inv_mass[i]
+        total = _slot_sum(i, e, cols)
+        zero = lit(total, 0.0)
+        w = im / total if total > zero else zero
+        dx = w * _gather(i, x, c, cols)
+        dy = w * _gather(i, y, c, cols)
+        dz = w * _gather(i, z, c, cols)
+        px = x[i] + dx
+        py = y[i] + dy
+        pz = z[i] + dz
+        ux = vx[i] + inv_h * dx
+        uy = vy[i] + inv_h * dy
+        uz = vz[i] + inv_h * dz
+        _store(i, px, py, pz, ux, uy, uz, im, b, planes, spheres, capsules, boxes, xn, yn, zn, vxn, vyn, vzn)
 
 
 @njit
@@ -166,10 +249,12 @@ def _copy_in(order, g0, g1, counts, block, first, n_real, n_springs, x, v, alive
 
 @njit
 def _copy_out(order, g0, g1, counts, block, first, n_real, n_springs, x, v, alive, xa, va, xb, vb,
-              alive_slots, slot_dir, slot_idx, torn, finite):
+              alive_slots, slot_dir, slot_idx, torn, finite, writes):
     """Back to the AoS state, counting each cloth's torn springs (``torn[b]``) and whether its
     state is finite (``finite[b]``) on the way. After ``counts[b]`` substeps cloth ``b``'s state
-    is in buffer a if the count is even, else in b (each substep writes the other buffer)."""
+    is in buffer a if it was written an even number of times, else in b: each pass that writes
+    the state writes the other buffer, ``writes`` of them per substep (1, or 1 + the strain
+    limiter's sweeps)."""
     for j in range(g0, g1):
         b = order[j]
         ok = True
@@ -180,8 +265,9 @@ def _copy_out(order, g0, g1, counts, block, first, n_real, n_springs, x, v, aliv
             torn[b] = 0
             finite[b] = ok
             continue
-        xs = xb if counts[b] % 2 else xa
-        vs = vb if counts[b] % 2 else va
+        odd = (counts[b] * writes) % 2 == 1
+        xs = xb if odd else xa
+        vs = vb if odd else va
         for p in range(n_real):
             i = b * block + first + p
             q = b * n_real + p
@@ -200,11 +286,15 @@ def _copy_out(order, g0, g1, counts, block, first, n_real, n_springs, x, v, aliv
 
 @njit
 def run_semi_implicit_grid(order, g0, g1, counts, h, x, v, alive, block, first, cols, slot_dir,
-                           slot_idx, xa, va, xb, vb, rest, k, nu, alive_slots, g, mass, inv_mass, gravity,
-                           drag, wind, planes, spheres, capsules, boxes, max_force, max_strain, torn,
-                           finite):
+                           slot_idx, xa, va, xb, vb, rest, k, nu, alive_slots, g, e, mass, inv_mass, gravity,
+                           drag, wind, planes, spheres, capsules, boxes, max_force, max_strain, stretch,
+                           sweeps, torn, finite):
     """Substeps of cloths ``order[g0:g1]`` of a batch of grid cloths: cloth ``b`` runs
     ``counts[b]`` substeps (e.g. several control steps of a reset's start motion, or 0: untouched).
+
+    ``stretch`` (1 + the strain limit, or None: off) adds passes 3 and 4 after the integration
+    (Provot 1995): springs longer than ``stretch · L0`` are projected back by ``sweeps`` (>= 1)
+    Jacobi sweeps per substep, and the contacts move from pass 2 to the last pass 4.
 
     ``x, v`` (AoS, all cloths) and ``alive`` (model spring order) are copied into the stencil
     layout and back; only these cloths' parts of the arrays and buffers are touched, so groups of
@@ -228,31 +318,63 @@ def run_semi_implicit_grid(order, g0, g1, counts, h, x, v, alive, block, first, 
                 lo = b * block + first
                 _springs(lo, lo + n_real, cols, xs[0], xs[1], xs[2], vs[0], vs[1], vs[2], rest, k, nu,
                          alive_slots, g, max_force, max_strain)
-        for j in range(g0, g1):
-            b = order[j]
-            if s < counts[b]:
-                lo = b * block + first
-                _update(lo, lo + n_real, cols, xs[0], xs[1], xs[2], vs[0], vs[1], vs[2], g, mass,
-                        inv_mass, gravity, h, drag, wind, b, planes, spheres, capsules, boxes, xn[0],
-                        xn[1], xn[2], vn[0], vn[1], vn[2])
-        xs, xn = xn, xs
-        vs, vn = vn, vs
+        if stretch is None:
+            for j in range(g0, g1):
+                b = order[j]
+                if s < counts[b]:
+                    lo = b * block + first
+                    _update(lo, lo + n_real, cols, xs[0], xs[1], xs[2], vs[0], vs[1], vs[2], g, mass,
+                            inv_mass, gravity, h, drag, wind, b, planes, spheres, capsules, boxes, xn[0],
+                            xn[1], xn[2], vn[0], vn[1], vn[2])
+            xs, xn = xn, xs
+            vs, vn = vn, vs
+        else:  # integrate without contacts, then the sweeps (g is free again), contacts in the last
+            for j in range(g0, g1):
+                b = order[j]
+                if s < counts[b]:
+                    lo = b * block + first
+                    _update(lo, lo + n_real, cols, xs[0], xs[1], xs[2], vs[0], vs[1], vs[2], g, mass,
+                            inv_mass, gravity, h, drag, wind, b, None, None, None, None, xn[0],
+                            xn[1], xn[2], vn[0], vn[1], vn[2])
+            xs, xn = xn, xs
+            vs, vn = vn, vs
+            for sweep in range(sweeps):
+                for j in range(g0, g1):
+                    b = order[j]
+                    if s < counts[b]:
+                        lo = b * block + first
+                        _limit_springs(lo, lo + n_real, cols, xs[0], xs[1], xs[2], rest, alive_slots,
+                                       inv_mass, g, e, stretch)
+                for j in range(g0, g1):
+                    b = order[j]
+                    if s < counts[b]:
+                        lo = b * block + first
+                        if sweep + 1 < sweeps:
+                            _limit_update(lo, lo + n_real, cols, xs[0], xs[1], xs[2], vs[0], vs[1], vs[2],
+                                          g, e, inv_mass, h, b, None, None, None, None, xn[0], xn[1], xn[2],
+                                          vn[0], vn[1], vn[2])
+                        else:
+                            _limit_update(lo, lo + n_real, cols, xs[0], xs[1], xs[2], vs[0], vs[1], vs[2],
+                                          g, e, inv_mass, h, b, planes, spheres, capsules, boxes, xn[0], xn[1],
+                                          xn[2], vn[0], vn[1], vn[2])
+                xs, xn = xn, xs
+                vs, vn = vn, vs
     _copy_out(order, g0, g1, counts, block, first, n_real, n_springs, x, v, alive, xa, va, xb, vb,
-              alive_slots, slot_dir, slot_idx, torn, finite)
+              alive_slots, slot_dir, slot_idx, torn, finite, 1 if stretch is None else 1 + sweeps)
 
 
 @njit_parallel
 def run_semi_implicit_grid_batch(order, groups, counts, h, x, v, alive, block, first, cols, slot_dir,
-                                 slot_idx, xa, va, xb, vb, rest, k, nu, alive_slots, g, mass, inv_mass,
+                                 slot_idx, xa, va, xb, vb, rest, k, nu, alive_slots, g, e, mass, inv_mass,
                                  gravity, drag, wind, planes, spheres, capsules, boxes, max_force,
-                                 max_strain, torn, finite):
+                                 max_strain, stretch, sweeps, torn, finite):
     """One thread per group of cloths (group ``i``: ``order[groups[i]:groups[i + 1]]``); cloths
     are independent, so the groups never synchronise within a call."""
     for gi in prange(groups.shape[0] - 1):
         run_semi_implicit_grid(order, groups[gi], groups[gi + 1], counts, h, x, v, alive, block, first,
-                               cols, slot_dir, slot_idx, xa, va, xb, vb, rest, k, nu, alive_slots, g,
+                               cols, slot_dir, slot_idx, xa, va, xb, vb, rest, k, nu, alive_slots, g, e,
                                mass, inv_mass, gravity, drag, wind, planes, spheres, capsules, boxes,
-                               max_force, max_strain, torn, finite)
+                               max_force, max_strain, stretch, sweeps, torn, finite)
 
 
 @njit
@@ -320,6 +442,7 @@ class GridLayout:
         self._bufs = [np.zeros((3, size), dtype) for _ in range(4)]
         self._alive = np.zeros((len(DIRECTIONS), size), dtype)
         self._g = np.zeros((len(DIRECTIONS), size), dtype)
+        self._e = None
         self.xa, self.va, self.xb, self.vb = (tuple(b) for b in self._bufs)
         self.rest, self.k, self.nu = tuple(rest), tuple(k), tuple(nu)
         self.alive, self.g = tuple(self._alive), tuple(self._g)
@@ -367,11 +490,13 @@ class GridLayout:
         return self._groups[n]
 
     def run(self, n_sub, h, x, v, alive, gravity, drag, wind, planes, spheres, capsules, boxes,
-            max_force, max_strain, steps=None) -> tuple[np.ndarray, np.ndarray]:
+            max_force, max_strain, steps=None, stretch=None, sweeps=0) -> tuple[np.ndarray, np.ndarray]:
         """Advance ``x, v`` (``(batch·n, 3)``) and ``alive`` (``(batch·n_springs,)``) in place by
         ``n_sub`` substeps, or by ``steps[b] * n_sub`` for cloth ``b`` (``steps``: int64 (batch,),
         e.g. 0 for cloths that must not move); uneven work is dealt to the threads by
-        :func:`balance`. Returns (springs torn per cloth, whether each cloth stayed finite)."""
+        :func:`balance`. ``stretch`` (1 + strain limit, buffer precision, or None) and ``sweeps``:
+        the strain limiter.
+        Returns (springs torn per cloth, whether each cloth stayed finite)."""
         planes, spheres, capsules, boxes = (None if c is None else tuple(c)
                                             for c in (planes, spheres, capsules, boxes))
         n_threads = max(1, min(self.batch, numba.get_num_threads()))
@@ -387,10 +512,13 @@ class GridLayout:
             balance(counts, n_threads, order, groups)
         torn = np.empty(self.batch, dtype=np.int64)
         finite = np.empty(self.batch, dtype=np.bool_)
+        if stretch is not None and self._e is None:  # the limiter's slot weights, made on first use
+            self._e = np.zeros((len(DIRECTIONS), self._g.shape[1]), self.dtype)
+        e = self.g if stretch is None else tuple(self._e)  # (unread without the limiter)
         args = (counts, h, x, v, alive, self.block, self.first, self.cols, self.slot_dir, self.slot_idx,
-                self.xa, self.va, self.xb, self.vb, self.rest, self.k, self.nu, self.alive, self.g,
+                self.xa, self.va, self.xb, self.vb, self.rest, self.k, self.nu, self.alive, self.g, e,
                 self.mass, self.inv_mass, gravity, drag, wind, planes, spheres, capsules, boxes,
-                max_force, max_strain, torn, finite)
+                max_force, max_strain, stretch, sweeps, torn, finite)
         if n_threads == 1:  # one group: no parallel region (and no parallel compile)
             run_semi_implicit_grid(order, 0, self.batch, *args)
         else:
