@@ -199,8 +199,10 @@ def case_yank(integrator):
 
     _, st, finite, alive = _run(scene, integrator, [(0, 0, 0)] * 10, state_fn=yank)
     cut = 1.0 - _connected_to_pins(model, st.alive).mean() if finite else math.nan
-    ok = finite and cut >= 0.5 and st.x[_free(scene), 2].min() >= -1e-9
-    return ok, f"{cut:.2f} of particles cut off, {1 - alive[-1] / alive[0]:.2f} of springs torn"
+    low = float(st.x[_free(scene), 2].min()) if finite else math.nan
+    ok = finite and cut >= 0.5 and low >= -1e-9
+    return ok, (f"{cut:.2f} of particles cut off, {1 - alive[-1] / alive[0]:.2f} of springs torn, "
+                f"lowest free particle {low:.3f} m")
 
 
 def case_cascade(integrator):
@@ -211,8 +213,10 @@ def case_cascade(integrator):
     scene = Scene(model, colliders=(Plane(),), tearing=Tearing(max_force=None, max_strain=0.1))
     _, st, finite, alive = _run(scene, integrator, [(0, 0, 0)] * 40)
     frac = 1.0 - alive[-1] / alive[0]
-    ok = finite and np.all(np.diff(alive) <= 0) and frac >= 0.1 and st.x[_free(scene), 2].min() >= -1e-9
-    return ok, f"torn fraction {frac:.2f} over 2 s"
+    low = float(st.x[_free(scene), 2].min()) if finite else math.nan
+    strain = float(max_strain(model, st)) if finite else math.nan
+    ok = finite and np.all(np.diff(alive) <= 0) and frac >= 0.1 and low >= -1e-9
+    return ok, f"torn fraction {frac:.2f} over 2 s, largest strain {strain:.3f}, lowest free particle {low:.3f} m"
 
 
 def case_degenerate(integrator):
