@@ -9,7 +9,7 @@ nav:
   - Getting started: getting-started.md
   - Simulator: simulator.md
   - Environment: environment.md
-  - Benchmark (v1, variations): benchmark.md
+  - Benchmark: benchmark.md
   - Integrators: integrators.md
   - Accuracy and stability: accuracy-stability.md
   - Performance: performance.md
@@ -30,8 +30,6 @@ nav:
 exclude_docs: |
   /results/
   /accuracy.md
-  /reward_audit.md
-  /reward_audit_n.md
   /stability.md
   /render_notebooks.py
   /hooks/
@@ -50,6 +48,7 @@ validation:
 
 hooks:
   - docs/hooks/sphinx_roles.py
+  - docs/hooks/provenance.py
 
 theme:
   name: material

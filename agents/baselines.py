@@ -221,7 +221,7 @@ def main(argv=None) -> None:
     p.add_argument("--episodes", type=int, default=20,
                    help="episodes per policy (with --variations: variation i in episode i)")
     p.add_argument("--env-id", default="ClothDrag-v1", help="ClothDrag-v1 (benchmark) or ClothDrag-v0")
-    p.add_argument("--variations", choices=["train", "test"], default=None,
+    p.add_argument("--variations", choices=["train", "validation", "test"], default=None,
                    help="evaluate on the scene variations of this split")
     p.add_argument("--bench", action="store_true", help="measure env-steps/s and ms/frame instead")
     p.add_argument("--png", help="save start/mid/final frames of a scripted episode to this PNG")

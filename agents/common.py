@@ -4,6 +4,10 @@ The hyperparameter file follows rl-baselines3-zoo's format (one top-level key pe
 ``n_timesteps``, ``policy``, ``normalize``, ``frame_stack`` and ``policy_kwargs`` are read by the script,
 every other key goes to the PPO constructor; ``lin_<x>`` is a linear schedule from ``x`` to 0), so the same file also
 works with ``python -m rl_zoo3.train --algo ppo --env ClothDrag-v0 --gym-packages cloth_env -conf ...``.
+
+Entries not named after an env id are *recipes* (``train_ppo --recipe NAME``): a zoo entry plus the
+run keys of :data:`RECIPE_KEYS` (the env id, its keywords, the evaluation envs and defaults of the
+script's flags), so that a reported result is one named entry instead of a long command line.
 """
 
 from __future__ import annotations
@@ -24,11 +28,15 @@ import yaml
 import cloth_env  # noqa: F401  (registers ClothDrag-v0, also inside spawned vec-env workers)
 
 AGENTS_DIR = Path(__file__).resolve().parent
-DEFAULT_HYPERPARAMS = AGENTS_DIR / "hyperparams" / "ppo.yml"
+HYPERPARAMS_DIR = AGENTS_DIR / "hyperparams"
+DEFAULT_HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
 DEFAULT_ENV_ID = "ClothDrag-v0"
-# What `python -m agents.train_ppo` trains with no flags: the benchmark id, whose registered defaults
-# are the recipe (so no --env-kwargs), with its entry of ppo.yml. The other scripts keep v0.
-TRAIN_ENV_ID = "ClothDrag-v1"
+# What `python -m agents.train_ppo` (and agents.bc_init) trains with no --env: the benchmark id,
+# with its entry of ppo.yml. The one place that names it; the other scripts keep DEFAULT_ENV_ID.
+TRAIN_ENV_ID = "ClothDrag-v2"
+# What it trains with no --env and no --recipe: v2's benchmark recipe (its training scenes, the
+# held-out table at the end).
+TRAIN_RECIPE = "ClothDrag-v2-benchmark"
 
 # Files of a run directory (written by train_ppo, read by evaluate / enjoy / plot_curves).
 MODEL_FILE = "model.zip"
@@ -46,6 +54,12 @@ CLOTH_INFO_KEYS = ("drape_score", "is_success", "torn_total")
 _SCRIPT_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "normalize_kwargs", "frame_stack", "policy_kwargs")
 _UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "callback", "vec_env_wrapper")
 _SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
+# Keys of an entry that configure the run, not the model (read by agents/experiment.py): a recipe's env id
+# (``env``; an entry keyed by an env id needs none), its env keywords, the evaluation envs' overrides,
+# and defaults of train_ppo's flags of the same names (a flag given on the command line wins).
+RECIPE_FLAG_KEYS = ("eval_train", "eval_freq", "eval_episodes", "save_freq", "time_limit", "update_threads",
+                    "schedule_progress", "vec", "heldout")
+RECIPE_KEYS = ("env", "env_kwargs", "eval_env_kwargs", *RECIPE_FLAG_KEYS)
 
 
 # -- hyperparameters -------------------------------------------------------------------------------
@@ -64,6 +78,42 @@ def load_hyperparams(env_id: str, path: str | os.PathLike = DEFAULT_HYPERPARAMS)
     if bad:
         raise ValueError(f"{path}:{key}: zoo keys {bad} are not supported by agents/train_ppo.py")
     return entry
+
+
+def hyperparams_files() -> list[Path]:
+    """The SB3 PPO hyperparameter files of ``agents/hyperparams`` (``ppo*.yml``), where ``--recipe`` looks."""
+    return sorted(HYPERPARAMS_DIR.glob("ppo*.yml"))
+
+
+def find_entry(name: str, conf: str | os.PathLike | None = None) -> Path:
+    """The hyperparameter file that holds entry ``name``: ``conf`` when given, else the one file of
+    :func:`hyperparams_files` with that key."""
+    if conf is not None:
+        return Path(conf)
+    hits = []
+    for path in hyperparams_files():
+        with open(path) as f:
+            if name.split(":")[-1] in (yaml.safe_load(f) or {}):
+                hits.append(path)
+    if len(hits) != 1:
+        where = "none of" if not hits else "several of"
+        raise ValueError(f"entry {name!r} is in {where} {[str(p) for p in hits or hyperparams_files()]}; "
+                         f"name the file with --conf")
+    return hits[0]
+
+
+def split_recipe(entry: dict[str, Any], where: str = "entry") -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(run settings, zoo entry)``: the :data:`RECIPE_KEYS` of an entry, checked, and the rest."""
+    entry = dict(entry)
+    run = {k: entry.pop(k) for k in RECIPE_KEYS if k in entry}
+    for key in ("env_kwargs", "eval_env_kwargs"):
+        if key in run:
+            if not isinstance(run[key], (dict, type(None))):
+                raise ValueError(f"{where}: {key} must be a mapping of env keywords, got {run[key]!r}")
+            run[key] = dict(run[key] or {})
+    if "env" in run and not (isinstance(run["env"], str) and run["env"]):
+        raise ValueError(f"{where}: env must be an env id, got {run['env']!r}")
+    return run, entry
 
 
 def _linear(initial: float) -> Callable[[float], float]:
@@ -120,6 +170,10 @@ def frame_stack_of(value: Any) -> int | None:
 def split_hyperparams(entry: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     """``(script settings, PPO keyword arguments)`` from a zoo entry, with schedules resolved."""
     entry = dict(entry)
+    run_keys = [k for k in RECIPE_KEYS if k in entry]
+    if run_keys:  # e.g. `env`, also PPO's first argument: a clear error rather than a TypeError
+        raise ValueError(f"{run_keys} are run settings of a recipe, not PPO hyperparameters "
+                         f"(common.split_recipe separates them; train_ppo reads them with --recipe)")
     norm = _normalize_kwargs(entry.pop("normalize", False))
     if norm is not None:
         norm.update(entry.pop("normalize_kwargs", None) or {})

@@ -75,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", choices=("final", "best", "latest"), default="final", help="which model of the run")
     p.add_argument("--baseline", choices=("random", "scripted", "fast"), default=None,
                    help="record this baseline on the run's env instead of the trained policy")
-    p.add_argument("--variations", choices=("train", "test"), default=None,
+    p.add_argument("--variations", choices=("train", "validation", "test"), default=None,
                    help="play on this scene-variation set (e.g. test: held-out scenes)")
     p.add_argument("--variation-ids", type=int, nargs="+", default=None, metavar="I",
                    help="with --variations: the scenes to record, one episode each")

@@ -257,7 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "physics setting on the default physics (they must not change the observation)")
     p.add_argument("--episodes", type=int, default=None,
                    help="evaluation episodes per policy (default 20; with --variations, one per scene of the set)")
-    p.add_argument("--variations", nargs="+", choices=("train", "test"), default=None, metavar="SPLIT",
+    p.add_argument("--variations", nargs="+", choices=("train", "validation", "test"), default=None, metavar="SPLIT",
                    help="evaluate on these scene-variation sets (episode i plays variation i); with train and "
                         "test the table adds each policy's generalisation gap (train − test)")
     p.add_argument("--seed", type=int, default=1000,

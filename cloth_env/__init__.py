@@ -1,6 +1,6 @@
 """cloth-env: Gymnasium cloth manipulation on a Numba mass-spring simulator.
 
-``import cloth_env`` registers ``ClothDrag-v0`` and ``ClothDrag-v1``; ``gym.make("cloth_env:ClothDrag-v0")`` imports
+``import cloth_env`` registers ``ClothDrag-v0``, ``ClothDrag-v1`` and ``ClothDrag-v2``; ``gym.make("cloth_env:ClothDrag-v0")`` imports
 this module first, so subprocess workers find the id without an explicit import.
 """
 
@@ -8,7 +8,7 @@ from gymnasium.envs.registration import register, registry
 
 __version__ = "0.1.0"
 
-from ._versions import V1_KWARGS
+from ._versions import V1_KWARGS, V2_KWARGS
 
 if "ClothDrag-v0" not in registry:
     register(
@@ -24,4 +24,12 @@ if "ClothDrag-v1" not in registry:  # the benchmark: reachable target, recipe de
         vector_entry_point="cloth_env.envs.vector:ClothDragVectorEnv",
         max_episode_steps=150,
         kwargs=dict(V1_KWARGS),
+    )
+if "ClothDrag-v2" not in registry:  # the geometric drape score on the fast physics
+    register(
+        id="ClothDrag-v2",
+        entry_point="cloth_env.envs.cloth_drag:ClothDragEnv",
+        vector_entry_point="cloth_env.envs.vector:ClothDragVectorEnv",
+        max_episode_steps=150,
+        kwargs=dict(V2_KWARGS),
     )

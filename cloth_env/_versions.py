@@ -17,3 +17,13 @@ V1_SCENE = dict(sphere_center=(0.11, 0.20, 0.12), stiffness=(200.0, 100.0, 20.0)
 V1_TASK = dict(max_handle_speed=0.5, reward_mode="log_progress")
 V1_ENV = dict(horizon=150, observe_time=True)
 V1_KWARGS = {**V1_SCENE, **V1_TASK, **V1_ENV}
+
+# v2: v1's scene and cloth, scored from the scene's geometry (objective "cover": the share of the
+# sphere's upper cap that the cloth covers, times a factor for lying still), with no target drape;
+# the potential-based progress reward, so an episode's return is its final score minus its start
+# score; and the fast physics of issue 14 as its default (the spectral substep bound at 0.9 of
+# the stability limit, float32 kernels), which a geometric score does not pin.
+V2_SCENE = {**V1_SCENE, "objective": "cover", "cover_cap_deg": 90.0, "scripted_plan": "drape"}
+V2_PHYSICS = dict(substep_bound="spectral", substep_safety=0.9, dtype="float32")
+V2_TASK = dict(max_handle_speed=0.5, reward_mode="progress", scripted_speed=0.268)
+V2_KWARGS = {**V2_SCENE, **V2_PHYSICS, **V2_TASK, **V1_ENV}

@@ -261,6 +261,45 @@ def task_evaluate(x, alive, torn_step, torn_total, cfg, reference, springs, rest
     return out
 
 
+def task_cap_cover(x, center, radius, margin, height, scale, directions):
+    """ClothDrag-v2's cap cover: mean over cap points c + r·u of exp(-g/scale), g the smallest
+    gap max(h - height, 0) + max(l - margin, 0) over particles (h: height above the sphere, l =
+    r·|x̂ - u|: lateral chord distance); particles more than 8·scale away in either count for
+    nothing (the kernel's cut-off, worth < e^-8)."""
+    d = x - np.asarray(center)[..., None, :]
+    dist = np.linalg.norm(d, axis=-1)
+    r = np.asarray(radius)[..., None]
+    h = np.maximum(dist - r - height, 0.0)  # (..., N)
+    u = d / np.maximum(dist, 1e-12)[..., None]
+    dot = u @ directions.T  # (..., N, M)
+    lateral = r[..., None] * np.sqrt(np.maximum(2.0 - 2.0 * dot, 0.0))
+    gap = h[..., None] + np.maximum(lateral - margin, 0.0)
+    reach = margin + 8.0 * scale
+    far = (h[..., None] > 8.0 * scale) | (dot < 1.0 - 0.5 * (reach / r[..., None]) ** 2)
+    g = np.where(far, np.inf, gap).min(axis=-2)
+    return np.exp(-g / scale).mean(axis=-1)
+
+
+def task_evaluate_cover(x, v, alive, torn_step, torn_total, cfg, springs, rest, handle_mask, directions,
+                        free, prev_score=None, sphere_center=None, sphere_radius=None):
+    """``task.evaluate`` under objective="cover", in NumPy."""
+    center = cfg.sphere_center if sphere_center is None else sphere_center
+    radius = cfg.sphere_radius if sphere_radius is None else sphere_radius
+    margin = 0.75 * cfg.size / (cfg.cols - 1)
+    cap = task_cap_cover(x, center, radius, margin, cfg.cover_height, cfg.cover_scale, directions)
+    speed = np.linalg.norm(v[..., free, :], axis=-1).mean(axis=-1)
+    score = cap * np.exp(-np.maximum(speed - cfg.rest_speed, 0.0) / cfg.rest_speed)
+    prev = score if prev_score is None else np.where(np.isnan(prev_score), score, prev_score)
+    drape = score if cfg.reward_mode == "score" else score - prev
+    destroyed = task_is_destroyed(torn_total, alive, handle_mask, cfg)
+    tear = -cfg.tear_penalty * np.asarray(torn_step, dtype=np.float64)
+    return {"drape_score": score, "cap_cover": cap, "mean_speed": speed,
+            "coverage": task_sphere_coverage(x, center, radius, margin, directions),
+            "max_strain": task_max_strain(x, alive, springs, rest), "destroyed": destroyed,
+            "is_success": (score >= cfg.success_score) & ~destroyed, "reward_drape": drape,
+            "reward_tear": tear, "reward": drape + tear}
+
+
 def task_observation(x, v, sphere, low, high, time=None, material=None, target=None):
     """The observation as NumPy concatenates and clips it (task.observation is one compiled pass)."""
     lead = x.shape[:-2]

@@ -92,13 +92,13 @@ def _check_obs(env, obs, counts: dict) -> None:
         counts["out_of_space"] += 1
 
 
-def soak(steps: int, scenes: dict, seed0: int = 0, log=print) -> dict:
+def soak(steps: int, scenes: dict, seed0: int = 0, log=print, env_id: str = ENV_ID) -> dict:
     import gymnasium as gym
 
     per = max(1, -(-steps // (len(scenes) * len(POLICIES))))  # round up: at least `steps` in all
     totals = dict(steps=0, episodes=0, bad_obs=0, out_of_space=0, bad_reward=0, diverged=0)
     per_scene = {}
-    envs = {name: gym.make(ENV_ID, **kw) for name, kw in scenes.items()}
+    envs = {name: gym.make(env_id, **kw) for name, kw in scenes.items()}
     for env in envs.values():  # warm-up: JIT compile / cache load before the memory baseline
         env.reset(seed=seed0)
         env.step(env.action_space.sample())
@@ -139,6 +139,62 @@ def soak(steps: int, scenes: dict, seed0: int = 0, log=print) -> dict:
                 seconds=time.perf_counter() - t0)
 
 
+def soak_vector(steps: int, scenes: dict, env_id: str, num_envs: int, seed0: int = 0, log=print) -> dict:
+    """:func:`soak` on the native vector env: ``num_envs`` sub-envs per scene, sub-env ``i`` playing
+    policy ``POLICIES[i % 4]`` with a new seed every episode (its next-step autoreset included)."""
+    import gymnasium as gym
+
+    per = max(1, -(-steps // len(scenes)))
+    totals = dict(steps=0, episodes=0, bad_obs=0, out_of_space=0, bad_reward=0, diverged=0)
+    per_scene = {}
+    mem0 = None
+    t0 = time.perf_counter()
+    seed = seed0
+    for name, kw in scenes.items():
+        envs = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kw)
+        space = envs.single_action_space
+        counts = dict(steps=0, episodes=0, bad_obs=0, out_of_space=0, bad_reward=0, diverged=0)
+        obs, _ = envs.reset(seed=seed)
+        seed += num_envs
+        policies, clock = [], np.zeros(num_envs, dtype=np.int64)
+        for i in range(num_envs):
+            seed += 1
+            policies.append(make_policy(POLICIES[i % len(POLICIES)], space, np.random.default_rng(seed)))
+        resetting = np.zeros(num_envs, dtype=bool)
+        if mem0 is None:
+            envs.step(np.zeros((num_envs, 3), dtype=np.float32))  # warm-up before the memory baseline
+            mem0 = rss_mb()
+            obs, _ = envs.reset(seed=seed)
+        while counts["steps"] < per:
+            for i in range(num_envs):
+                if not np.all(np.isfinite(obs[i])):
+                    counts["bad_obs"] += 1
+                if not envs.single_observation_space.contains(obs[i]):
+                    counts["out_of_space"] += 1
+            actions = np.stack([policies[i](int(clock[i])) for i in range(num_envs)])
+            obs, reward, terminated, truncated, info = envs.step(actions)
+            live = ~resetting
+            counts["steps"] += int(live.sum())
+            counts["bad_reward"] += int((~np.isfinite(reward[live])).sum())
+            clock += 1
+            ended = live & (terminated | truncated)
+            counts["episodes"] += int(ended.sum())
+            counts["diverged"] += int((ended & terminated & info["instability"]).sum())
+            for i in np.flatnonzero(ended):  # a new policy and seed for the next episode
+                seed += 1
+                policies[i] = make_policy(POLICIES[i % len(POLICIES)], space, np.random.default_rng(seed))
+                clock[i] = 0
+            resetting = ended
+        envs.close()
+        log(f"  {name:14s} {counts['steps']:9d} steps  {counts['episodes']:6d} episodes  "
+            f"{time.perf_counter() - t0:7.0f} s  RSS {rss_mb():.0f} MB")
+        per_scene[name] = counts
+        for k in totals:
+            totals[k] += counts[k]
+    return dict(totals=totals, per_scene=per_scene, rss_start_mb=mem0, rss_end_mb=rss_mb(),
+                seconds=time.perf_counter() - t0)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=1_000_000, help="total env steps over all scenes")
@@ -147,16 +203,24 @@ def main(argv=None) -> None:
                     help='JSON {"name": {env kwargs}} replacing the built-in scenes')
     ap.add_argument("--env-kwargs", type=str, default=None,
                     help="JSON {env kwargs} added to every scene (e.g. a substep setting)")
+    ap.add_argument("--env", default=ENV_ID, help="env id (default ClothDrag-v0)")
+    ap.add_argument("--num-envs", type=int, default=None,
+                    help="soak the native vector env with this many sub-envs per scene instead of one env")
     add_md_argument(ap)
     args = ap.parse_args(argv)
     run = Run("cloth_env.bench.soak", argv)
+    if args.num_envs is not None and args.num_envs < 1:
+        ap.error(f"--num-envs must be an int >= 1, got {args.num_envs}")
     scenes = json.loads(args.scenes) if args.scenes else SCENES
     if args.env_kwargs:
         extra = json.loads(args.env_kwargs)
         if not isinstance(extra, dict):
             ap.error(f"--env-kwargs must be a JSON object of env keywords, got {args.env_kwargs!r}")
         scenes = {name: {**kw, **extra} for name, kw in scenes.items()}
-    r = soak(args.steps, scenes, args.seed)
+    if args.num_envs is None:
+        r = soak(args.steps, scenes, args.seed, env_id=args.env)
+    else:
+        r = soak_vector(args.steps, scenes, args.env, args.num_envs, args.seed)
     t = r["totals"]
     run.tee()
     print(f"\nsoak: {t['steps']} env steps, {t['episodes']} episodes, {r['seconds']:.0f} s "

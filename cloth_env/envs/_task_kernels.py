@@ -2,7 +2,7 @@
 
 :mod:`cloth_env.envs.task` validates and shapes the arguments; these kernels do the per-particle
 and per-spring work that NumPy did with ~20 temporaries per step. They reproduce the NumPy
-formulas bit for bit (tests/test_task_kernels.py checks them against tests/naive.py):
+formulas bit for bit (tests/envs/test_task_kernels.py checks them against tests/naive.py):
 
 * norms as ``sqrt((a0² + a1²) + a2²)`` (``np.linalg.norm(axis=-1)``: ``add.reduce`` over 3);
 * the mean over particles with NumPy's pairwise summation (``_pairwise_sum`` copies its order);
@@ -278,3 +278,98 @@ def handle_velocity(action, handle, speed, dt, low, high, out):
                 clipped = low[c] if target < low[c] else target
                 clipped = high[c] if clipped > high[c] else clipped
                 out[b, c] = (clipped - handle[b, c]) / dt
+
+
+# -- ClothDrag-v2's objective: how much of the sphere's cap the cloth covers, at rest ---------------
+@njit_inline
+def _cap_cover(x, b, cx, cy, cz, radius, dirs, margin, height, scale, nearest):
+    """Mean over cap points ``p_k = c + r·dirs[k]`` of ``exp(-g_k / scale)``, with ``g_k`` the
+    smallest gap ``max(h - height, 0) + max(l - margin, 0)`` over particles: ``h`` the particle's
+    height above the sphere, ``l = r·|x̂ - dirs[k]|`` its lateral (chord) distance from the
+    point. Cloth lying on the sphere (``h`` ≤ ``height``) with a particle within ``margin`` (the
+    gap between the particles of a cloth lying flat) covers a point fully; cloth standing off
+    the surface like a tent loses a factor e per ``scale`` of height."""
+    n, m = x.shape[1], dirs.shape[0]
+    for k in range(m):
+        nearest[k] = np.inf
+    # Only particles within margin + 8·scale of a point laterally can earn it more than e^-8:
+    # a dot-product test on the unit vectors skips the rest without a square root.
+    reach = margin + 8.0 * scale
+    min_dot = 1.0 - 0.5 * (reach / radius) * (reach / radius)
+    for p in range(n):
+        px, py, pz = x[b, p, 0] - cx, x[b, p, 1] - cy, x[b, p, 2] - cz
+        dist = _norm3(px, py, pz)
+        h = max(dist - radius - height, 0.0)
+        if h > 8.0 * scale:  # too high above the sphere to count
+            continue
+        inv = 1.0 / max(dist, 1e-12)
+        ux, uy, uz = px * inv, py * inv, pz * inv
+        for k in range(m):
+            dot = ux * dirs[k, 0] + uy * dirs[k, 1] + uz * dirs[k, 2]
+            if dot < min_dot:
+                continue
+            lateral = radius * math.sqrt(max(2.0 - 2.0 * dot, 0.0))
+            gap = h + max(lateral - margin, 0.0)
+            if gap < nearest[k]:
+                nearest[k] = gap
+    total = 0.0
+    for k in range(m):
+        total += math.exp(-nearest[k] / scale)  # exp(-inf) = 0: a point no particle is near
+    return total / m
+
+
+@njit_inline
+def _mean_speed(v, b, free):
+    """Mean |v| over the free particles (``free``: their indices) of cloth ``b``."""
+    total = 0.0
+    for p in free:
+        total += _norm3(v[b, p, 0], v[b, p, 1], v[b, p, 2])
+    return total / max(free.shape[0], 1)
+
+
+@njit
+def _cover_cloth(x, v, alive, b, springs, rest, handle_springs, free, centers, radii, reach, dirs,
+                 cos_cell, margin, height, scale, nearest, covered, cap_cover, coverage, speed, strain,
+                 detached, ambiguous):
+    """Every metric of cloth ``b`` under the cover objective (``nearest``, ``covered``: its buffers)."""
+    c = b if centers.shape[0] > 1 else 0
+    r = b if radii.shape[0] > 1 else 0
+    cap_cover[b] = _cap_cover(x, b, centers[c, 0], centers[c, 1], centers[c, 2], radii[r], dirs,
+                              margin, height, scale, nearest)
+    coverage[b], ambiguous[b] = _coverage(x, b, centers[c, 0], centers[c, 1], centers[c, 2],
+                                          reach[r], dirs, cos_cell, covered)
+    speed[b] = _mean_speed(v, b, free)
+    strain[b] = _strain(x, alive, b, springs, rest)
+    held = False
+    for s in handle_springs:
+        if alive[b, s] > 0.5:
+            held = True
+            break
+    detached[b] = not held
+
+
+@njit
+def evaluate_cover(x, v, alive, springs, rest, handle_springs, free, centers, radii, reach, dirs,
+                   cos_cell, margin, height, scale, cap_cover, coverage, speed, strain, detached, ambiguous):
+    """The cover objective's metrics of a step in one pass over the cloths: the soft cap cover,
+    the (binary) sphere coverage, the free particles' mean speed, the largest strain and whether
+    the handle is torn off."""
+    nearest = np.empty(dirs.shape[0])
+    covered = np.zeros(dirs.shape[0], dtype=np.bool_)
+    for b in range(x.shape[0]):
+        _cover_cloth(x, v, alive, b, springs, rest, handle_springs, free, centers, radii, reach, dirs,
+                     cos_cell, margin, height, scale, nearest, covered, cap_cover, coverage, speed, strain,
+                     detached, ambiguous)
+
+
+@njit_parallel
+def evaluate_cover_parallel(x, v, alive, springs, rest, handle_springs, free, centers, radii, reach,
+                            dirs, cos_cell, margin, height, scale, nearest, covered, cap_cover, coverage,
+                            speed, strain, detached, ambiguous):
+    """:func:`evaluate_cover` with the cloths spread over the threads (``nearest`` (B, M),
+    ``covered`` (B, M): one row of buffers per cloth). Same arithmetic per cloth."""
+    for i in prange(x.shape[0]):
+        b = np.int64(i)
+        _cover_cloth(x, v, alive, b, springs, rest, handle_springs, free, centers, radii, reach, dirs,
+                     cos_cell, margin, height, scale, nearest[b], covered[b], cap_cover, coverage, speed,
+                     strain, detached, ambiguous)

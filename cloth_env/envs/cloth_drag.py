@@ -227,7 +227,36 @@ class ClothDragEnv(gym.Env):
     stiffness and damping scales, frictions, pin height). Every variation of a set runs at the
     substeps of the set's stiffest corner.
 
+    ## ClothDrag-v2's objective
+    ``objective="cover"`` (v2) scores the drape from the scene's geometry, with no target drape.
+    ``P`` = 64 points ``c + r·u_k`` spread evenly over the sphere's upper hemisphere
+    (``cover_cap_deg`` = 90° around +z), ``d_k`` = distance from point k to the nearest particle,
+    ``m`` = 0.75 grid spacings (the gap a cloth lying on the sphere leaves between its particles),
+    ``v̄`` = the free particles' mean speed:
+
+    | quantity (``info`` key) | value | range |
+    |---|---|---|
+    | ``cap_cover``   | ``mean_k exp(-max(d_k - m, 0) / cover_scale)``, ``cover_scale`` = 1 cm | (0, 1] |
+    | ``mean_speed``  | ``v̄`` (m/s) | ≥ 0 |
+    | ``drape_score`` | ``cap_cover · exp(-max(v̄ - rest_speed, 0) / rest_speed)``, ``rest_speed`` = 2 cm/s | [0, 1] |
+    | ``reward_drape``| ``reward_mode="progress"``: ``drape_score - drape_score_prev`` (``"score"``: the score) | (-1, 1) |
+
+    A cloth lying on the sphere and hanging down its sides scores near 1; a cloth standing over
+    it like a tent loses a factor e per centimetre of height; a cloth still being swept across
+    it loses a factor e per 2 cm/s of mean speed above 2 cm/s. With the fixed horizon the
+    drape terms of an episode add up to the final score minus the start score (≈ 0), so the
+    return and the final score rank policies alike (tears aside). ``is_success``: final score
+    ≥ ``success_score`` = 0.8, not destroyed. ``coverage`` is the binary cap coverage of v0/v1 on
+    the same hemisphere.
+
     ## Version History
+    * v2: a drape score computed from the scene's geometry (``objective="cover"``, above), so
+      there is no target drape and no reference rollout; the scripted plan ``"drape"``
+      (``lay_over`` tuned for the cover score on training scenes) stays a baseline, not the
+      definition of success. The fast physics is the default (``substep_bound="spectral"``,
+      ``substep_safety=0.9``, ``dtype="float32"``: the score does not pin the solver), and the
+      reward is the score's progress. v1's scene, cloth, tearing, action scale and horizon.
+      Variations are only settled (no rollout), so a set is made in seconds.
     * v1: the benchmark. The scripted plan keeps the handle within ``handle_reach`` = 0.47 m of
       the pin, so the target drape has ≈ 5 % strain (v0's: 60 % next to the pin), with a 2×
       stiffer cloth, tearing at 15 % strain, medium drag 0.5/s and the sphere at (0.11, 0.20,
@@ -247,7 +276,9 @@ class ClothDragEnv(gym.Env):
       without changing either id's defaults.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+    # check.Choices: gym.make tests render_mode against these before __init__ runs; a wrong type
+    # (render_mode=3) gets this package's error there instead of an AttributeError inside gymnasium.
+    metadata = {"render_modes": check.Choices("render_mode", ["human", "rgb_array"]), "render_fps": 20}
 
     def __init__(self, render_mode: str | None = None, *, observe_velocities: bool = False,
                  observe_sphere: bool | None = None, terminate_on_success: bool = False,
@@ -281,6 +312,9 @@ class ClothDragEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / cfg.dt))}
         self.observe_velocities = check.boolean("observe_velocities", observe_velocities)
         self.observe_target = check.boolean("observe_target", observe_target)
+        if self.observe_target and cfg.objective == "cover":
+            raise ValueError("observe_target=True needs a target drape: objective='cover' has none "
+                             "(allowed: observe_target=False)")
         check.choice("variations", variations, tuple(SPLITS), none=True)
         self.variations = (None if variations is None
                            else load_variations(cfg, variations, num_variations, variation_space))
@@ -310,17 +344,22 @@ class ClothDragEnv(gym.Env):
                                            substeps=var.substeps)
         self.model = m = self.scene.model
         self._variation = 0
+        if target is not None and cfg.objective == "cover":
+            raise ValueError("target must be None with objective='cover' (its score needs no target drape)")
         if var is not None:
             if target is not None:
                 raise ValueError("target must be None with variations: each variation has its own target drape")
-            self.target = var.target[0]
+            self.target = None if cfg.objective == "cover" else var.target[0]
+        elif cfg.objective == "cover":
+            self.target = None
         elif target is None:
             self.target = task.reference_drape(cfg)
         else:
             self.target = check.array("target", target, (m.n_particles, 3), finite=True,
                                       expect=f"None or a finite real array of shape ({m.n_particles}, 3)").copy()
         self._handle_mask = task.handle_springs(m.springs, m.handle)
-        self._directions = task.cap_directions()
+        self._free = np.flatnonzero(m.inv_mass > 0)
+        self._directions = task.objective_directions(cfg)
         self._sphere = np.array([*cfg.sphere_center, cfg.sphere_radius])
 
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
@@ -431,7 +470,7 @@ class ClothDragEnv(gym.Env):
             return self._unstable()
         torn = int(info.torn[0])
         self._torn_total += torn
-        metrics = self._last_metrics = self._metrics(torn, self._last_metrics["drape_distance"])
+        metrics = self._last_metrics = self._metrics(torn, self._last_metrics[task.potential_key(cfg)])
         obs = self._last_obs = self._observe()
         terminated = (bool(metrics["destroyed"]) or (self.terminate_on_success and bool(metrics["is_success"]))
                       or (self.horizon is not None and self._steps >= self.horizon))
@@ -545,7 +584,7 @@ class ClothDragEnv(gym.Env):
         v = self.variations
         self._variation = i
         self.solver.set_params(0, v.cloth_params([i]))
-        self.target = v.target[i]
+        self.target = None if self.cfg.objective == "cover" else v.target[i]
         self._sphere = np.array([*v.sphere_center[i], v.sphere_radius[i]])
         if v.space.wind is not None:
             self._wind = np.asarray(v.wind[i], dtype=np.float64)
@@ -592,7 +631,7 @@ class ClothDragEnv(gym.Env):
         m = self.model
         out = task.evaluate(self.state.x, self.state.alive, torn, self._torn_total, self.cfg,
                             self.target, m.springs, m.rest_length, self._handle_mask, self._directions,
-                            prev_distance, self._sphere[:3], self._sphere[3])
+                            prev_distance, self._sphere[:3], self._sphere[3], self.state.v, self._free)
         return {k: np.asarray(v).item() for k, v in out.items()}
 
     def _info(self, metrics: dict, torn: int, instability: bool) -> dict:

@@ -3,7 +3,7 @@
 SB3 does not take Gymnasium vector envs: it wants ``step_async``/``step_wait``, same-step
 autoreset with the last observation in ``info["terminal_observation"]``, ``TimeLimit.truncated``
 in every info, a list of per-env info dicts and float32 rewards — exactly what
-``DummyVecEnv``/``SubprocVecEnv`` over the single env return (tests/test_vector_sb3.py)::
+``DummyVecEnv``/``SubprocVecEnv`` over the single env return (tests/envs/test_vector_sb3.py)::
 
     from cloth_env.envs.sb3_vec import ClothDragSB3VecEnv
     venv = VecMonitor(ClothDragSB3VecEnv(16))          # then PPO("MlpPolicy", venv)

@@ -44,7 +44,18 @@ PARALLEL_METRICS = 8  # cloths from which the task metrics run on all threads
 OBS_MARGIN = 1.0  # m beyond the workspace in the observation bounds (> cloth diagonal)
 MAX_OBS_SPEED = 50.0  # m/s, bound (and clip) of the optional velocity observation
 REWARD_MODES = ("score", "log", "progress", "log_progress")
-SCRIPTED_PLANS = ("swing_front", "lay_over")
+# Waypoints of each scripted plan (m): the first from the handle's start, the others from the sphere
+# centre, scaled by radius / 0.12 m (see scripted_waypoints).
+PLAN_OFFSETS = {
+    "swing_front": ((0.0, 0.1, 0.15), ((0.05, 0.23, 0.48), (0.05, 0.18, -0.02))),
+    "lay_over": ((0.0, 0.03, 0.01), ((0.07, 0.03, 0.31), (-0.075, 0.22, 0.11))),
+    # v2: lay_over tuned for the cover objective on training scenes 0-15, with a fourth waypoint
+    # and v2's scripted_speed 0.268 m/s (`python -m agents.planner --tune-plan`): 0.465 -> 0.493 there.
+    "drape": ((-0.019, 0.02, -0.006), ((0.08, -0.012, 0.299), (-0.084, 0.245, 0.121), (-0.06, 0.185, 0.101))),
+}
+SCRIPTED_PLANS = tuple(PLAN_OFFSETS)
+OBJECTIVES = ("target", "cover")  # target: distance to the plan's drape (v0, v1); cover: v2's cap cover at rest
+COVER_REWARD_MODES = ("score", "progress")  # the log modes are of a distance
 
 
 from .._versions import V1_SCENE, V1_TASK  # noqa: E402,F401 (ClothDrag-v1's settings)
@@ -96,6 +107,12 @@ class TaskConfig:
     scripted_speed: float = 0.25  # m/s of the reference controller
     scripted_plan: str = "swing_front"  # waypoints of the reference controller, see SCRIPTED_PLANS
     handle_reach: float | None = None  # m, the plan keeps the handle this close to the pin; None = no limit
+    objective: str = "target"  # "target": exp(-distance to the plan's drape); "cover": the cap cover at rest (v2)
+    cover_height: float = 0.005  # m, "cover": cloth this close to the sphere's surface lies on it
+    cover_scale: float = 0.01  # m, "cover": a cap point's credit falls by e per cover_scale of cloth height above that
+    rest_speed: float = 0.1  # m/s, "cover": the cloth rests below this mean speed; the score falls by e per rest_speed above
+    success_score: float = 0.8  # "cover": success when the drape score is at least this and not destroyed
+    cover_cap_deg: float = 60.0  # "cover": the cap the cloth should cover, this many degrees around +z
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -157,6 +174,15 @@ class TaskConfig:
                                                    allow_inf=True, none=True))
         check.choice("scripted_plan", self.scripted_plan, SCRIPTED_PLANS)
         set_("handle_reach", check.positive("handle_reach", self.handle_reach, none=True))
+        check.choice("objective", self.objective, OBJECTIVES)
+        set_("cover_height", check.non_negative("cover_height", self.cover_height))
+        set_("cover_scale", check.positive("cover_scale", self.cover_scale))
+        set_("rest_speed", check.positive("rest_speed", self.rest_speed))
+        set_("success_score", check.in_range("success_score", self.success_score, 0.0, 1.0))
+        set_("cover_cap_deg", check.in_range("cover_cap_deg", self.cover_cap_deg, 1.0, 90.0))
+        if self.objective == "cover" and self.reward_mode not in COVER_REWARD_MODES:
+            raise ValueError(f"reward_mode must be one of {list(COVER_REWARD_MODES)} with objective='cover' "
+                             f"(the log modes are of a distance), got reward_mode={self.reward_mode!r}")
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> "TaskConfig":
@@ -261,24 +287,33 @@ def scripted_waypoints(cfg: TaskConfig) -> np.ndarray:
 
     Every waypoint is then pulled back to ``handle_reach`` of the pin (if set), kept ≥ 3 cm
     above the ground and clipped to the workspace."""
+    first, rest = PLAN_OFFSETS[cfg.scripted_plan]
+    return plan_waypoints(cfg, first, rest, ground_margin=cfg.scripted_plan != "swing_front")
+
+
+def plan_waypoints(cfg: TaskConfig, first, rest, ground_margin: bool = True) -> np.ndarray:
+    """Waypoints (K, 3) of a plan in the scene ``cfg``: ``handle_start + first``, then
+    ``sphere_center + (radius / 0.12 m) · o`` for each offset ``o`` of ``rest`` (the offsets are
+    written for a 0.12 m sphere), constrained by :func:`constrain_waypoints`."""
     c = np.asarray(cfg.sphere_center)
-    s = cfg.sphere_radius / 0.12  # offsets below were tuned for r = 0.12
-    h0 = cfg.handle_start
-    if cfg.scripted_plan == "swing_front":
-        w = np.array([h0 + (0.0, 0.1, 0.15),
-                      c + s * np.array([0.05, 0.23, 0.48]),
-                      c + s * np.array([0.05, 0.18, -0.02])])
-    else:
-        w = np.array([h0 + (0.0, 0.03, 0.01),
-                      c + s * np.array([0.07, 0.03, 0.31]),
-                      c + s * np.array([-0.075, 0.22, 0.11])])
+    s = cfg.sphere_radius / 0.12
+    w = np.array([cfg.handle_start + first, *(c + s * np.array(o) for o in rest)])
+    return constrain_waypoints(w, cfg, ground_margin=ground_margin)
+
+
+def constrain_waypoints(w: np.ndarray, cfg: TaskConfig, ground_margin: bool = True) -> np.ndarray:
+    """Handle waypoints ``w`` (..., K, 3) pulled back to ``handle_reach`` of the pin (if set),
+    kept ≥ 3 cm above the ground (``ground_margin``; v0's plan has none, kept bit for bit) and
+    clipped to the workspace: every path the plan or a planner asks for is one the cloth can
+    follow without being pulled taut."""
+    w = np.array(w, dtype=np.float64)
     if cfg.handle_reach is not None:
         pin = np.array([0.0, 0.0, cfg.pin_height])
         d = w - pin
-        n = np.linalg.norm(d, axis=1, keepdims=True)
+        n = np.linalg.norm(d, axis=-1, keepdims=True)
         w = pin + d * np.minimum(1.0, cfg.handle_reach / np.maximum(n, 1e-12))
-    if cfg.scripted_plan != "swing_front":  # (v0 kept bit for bit: it has no ground margin)
-        w[:, 2] = np.maximum(w[:, 2], 0.03)
+    if ground_margin:
+        w[..., 2] = np.maximum(w[..., 2], 0.03)
     lo, hi = np.asarray(cfg.workspace_low), np.asarray(cfg.workspace_high)
     return np.clip(w, lo, hi)
 
@@ -288,7 +323,8 @@ def scripted_action(handle: np.ndarray, index: np.ndarray, waypoints: np.ndarray
     """Go to waypoint ``index`` at ``speed`` m/s without overshoot; advance ``index`` on arrival.
 
     ``handle`` (..., 3), ``index`` (...,) ints (K = done: hold still), ``waypoints`` (K, 3) shared
-    or (..., K, 3) per cloth. Returns (action in [-1, 1]³, new index)."""
+    or (..., K, 3) per cloth, ``speed`` a number or (...,) per cloth. Returns (action in [-1, 1]³,
+    new index)."""
     handle = np.asarray(handle, dtype=np.float64)
     index = np.array(index, dtype=np.int64, copy=True)
     k = waypoints.shape[-2]
@@ -308,7 +344,7 @@ def scripted_action(handle: np.ndarray, index: np.ndarray, waypoints: np.ndarray
     tgt = target(index)
     d = tgt - handle
     n = np.linalg.norm(d, axis=-1, keepdims=True)
-    step = np.minimum(speed, n / cfg.dt)
+    step = np.minimum(speed if np.ndim(speed) == 0 else np.asarray(speed)[..., None], n / cfg.dt)
     v = np.where(n > 0, d / np.maximum(n, 1e-300) * step, 0.0)
     v = np.where((index < k)[..., None], v, 0.0)
     return np.clip(v / cfg.max_handle_speed, -1.0, 1.0), index
@@ -457,6 +493,12 @@ def reference_drape(cfg: TaskConfig) -> np.ndarray:
 
 
 # -- metrics ----------------------------------------------------------------------------------------
+def objective_directions(cfg: TaskConfig) -> np.ndarray:
+    """The cap directions the task metrics use: v0/v1's 60° cap, or the cover objective's
+    ``cover_cap_deg`` cap (with as many points)."""
+    return cap_directions() if cfg.objective != "cover" else cap_directions(cap_deg=cfg.cover_cap_deg)
+
+
 def cap_directions(n: int = CAP_DIRECTIONS, cap_deg: float = 60.0) -> np.ndarray:
     """``n`` near-uniform unit vectors (Fibonacci spiral) on the cap within ``cap_deg`` of +z."""
     i = np.arange(n) + 0.5
@@ -698,20 +740,36 @@ def observation_bounds(cfg: TaskConfig, with_velocity: bool, with_sphere: bool, 
     return (np.concatenate(low).astype(np.float32), np.concatenate(high).astype(np.float32))
 
 
+def potential_key(cfg: TaskConfig) -> str:
+    """The metric whose value before a step the progress rewards need (``prev_distance`` of
+    :func:`evaluate`): the drape distance (objective "target") or the drape score ("cover")."""
+    return "drape_score" if cfg.objective == "cover" else "drape_distance"
+
+
 def evaluate(x: np.ndarray, alive: np.ndarray, torn_step: np.ndarray, torn_total: np.ndarray,
-             cfg: TaskConfig, reference: np.ndarray, springs: np.ndarray, rest: np.ndarray,
+             cfg: TaskConfig, reference: np.ndarray | None, springs: np.ndarray, rest: np.ndarray,
              handle_mask: np.ndarray, directions: np.ndarray,
              prev_distance: np.ndarray | None = None, sphere_center=None,
-             sphere_radius=None) -> dict[str, np.ndarray]:
+             sphere_radius=None, v: np.ndarray | None = None,
+             free: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """All per-step task quantities: metrics, reward terms, reward, success, destroyed.
-    ``prev_distance``: the drape distance before the step (progress rewards), None at reset.
-    ``sphere_center`` (..., 3) / ``sphere_radius`` (...): per-cloth spheres (scene variations);
-    default the configuration's."""
+    ``prev_distance``: the objective's potential before the step (:func:`potential_key`; the
+    progress rewards), None at reset. ``sphere_center`` (..., 3) / ``sphere_radius`` (...):
+    per-cloth spheres (scene variations); default the configuration's. The objective "cover"
+    takes no ``reference`` but the velocities ``v`` (like ``x``) and the free particles' indices
+    ``free`` (default all)."""
     x = _float_array("x", x, (None, 3))
     n_p = x.shape[-2]
     springs, rest = _springs(springs, rest, n_p)
     alive = _float_array("alive", alive, rest.shape)
-    reference = _float_array("reference", reference, x.shape[-2:])
+    if cfg.objective == "cover":
+        if reference is not None:
+            raise ValueError("reference must be None with objective='cover' (the score needs no target drape)")
+        if v is None:
+            raise ValueError("v (particle velocities, shaped like x) is needed with objective='cover'")
+        reference = _float_array("v", v, x.shape[-2:])  # shaped and broadcast like a per-cloth reference
+    else:
+        reference = _float_array("reference", reference, x.shape[-2:])
     handle_mask = np.asarray(handle_mask, dtype=bool)
     if handle_mask.shape != rest.shape:
         raise ValueError(f"handle_mask must have shape {rest.shape}, got {handle_mask.shape}")
@@ -727,6 +785,14 @@ def evaluate(x: np.ndarray, alive: np.ndarray, torn_step: np.ndarray, torn_total
         xs = np.ascontiguousarray(np.broadcast_to(xs, (math.prod(lead), *x.shape[-2:])))
     margin = 0.75 * cfg.size / (cfg.cols - 1)
     centers, radii = _per_cloth("sphere_center", center, lead, (3,)), _per_cloth("sphere_radius", radius, lead, ())
+    if cfg.objective == "cover":
+        vs = _per_cloth("v", reference, lead, x.shape[-2:])
+        if vs.shape[0] != xs.shape[0]:
+            vs = np.ascontiguousarray(np.broadcast_to(vs, xs.shape))
+        free = np.arange(n_p) if free is None else np.ascontiguousarray(free, dtype=np.int64)
+        return _cover_metrics(xs, vs, _per_cloth("alive", alive, lead, rest.shape), springs, rest,
+                              np.flatnonzero(handle_mask), free, centers, radii, margin, directions,
+                              torn_step, torn_total, cfg, prev_distance, lead)
     return _metrics(xs, _per_cloth("reference", reference, lead, x.shape[-2:]),
                     _per_cloth("alive", alive, lead, rest.shape), springs, rest, np.flatnonzero(handle_mask),
                     centers, radii, margin, directions, torn_step, torn_total, cfg, prev_distance, lead)
@@ -768,6 +834,66 @@ def _metrics(xs, refs, alive, springs, rest, handle_springs, centers, radii, mar
     return out
 
 
+def drape_score_cover(cap_cover: np.ndarray, speed: np.ndarray, cfg: TaskConfig) -> np.ndarray:
+    """ClothDrag-v2's drape score in [0, 1]: the cap cover times
+    ``exp(-max(mean speed - rest_speed, 0) / rest_speed)``, so a cloth swept across the sphere
+    scores less than one lying on it, and a resting cloth's creep (mm/s) costs nothing."""
+    excess = np.maximum(np.asarray(speed) - cfg.rest_speed, 0.0)
+    return np.asarray(cap_cover) * np.exp(-excess / cfg.rest_speed)
+
+
+def cover_reward_terms(score: np.ndarray, torn_step: np.ndarray, cfg: TaskConfig,
+                       prev_score: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Per-step reward terms of the cover objective; the reward is their sum. ``reward_mode``:
+
+    * ``progress`` (v2): ``score - score_prev``, potential-based (Ng et al. 1999): over an
+      episode the drape terms add up to the final score minus the start score, so the return and
+      the final score rank policies alike (the tear term apart);
+    * ``score``: the drape score itself every step.
+
+    Without ``prev_score`` (at reset), or where it is NaN, the progress term is 0."""
+    sc = np.asarray(score, dtype=np.float64)
+    s0 = sc if prev_score is None else np.asarray(prev_score, dtype=np.float64)
+    s0 = np.where(np.isnan(s0), sc, s0)
+    drape = sc if cfg.reward_mode == "score" else sc - s0
+    return {"reward_drape": drape, "reward_tear": -cfg.tear_penalty * np.asarray(torn_step, dtype=np.float64)}
+
+
+def _cover_metrics(xs, vs, alive, springs, rest, handle_springs, free, centers, radii, margin, directions,
+                   torn_step, torn_total, cfg: TaskConfig, prev_score, lead) -> dict[str, np.ndarray]:
+    """:func:`evaluate` under the objective "cover" on checked, per-cloth arrays (``xs``, ``vs``
+    (L, N, 3), ``alive``/``centers``/``radii`` with 1 or L rows)."""
+    k = xs.shape[0]
+    cap, coverage, speed, strain = np.empty(k), np.empty(k), np.empty(k), np.empty(k)
+    detached, ambiguous = np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.bool_)
+    m = directions.shape[0]
+    args = (xs, vs, alive, springs, rest, handle_springs, free, centers, radii, radii + margin, directions,
+            math.cos(math.radians(12.0)), margin, cfg.cover_height, cfg.cover_scale)
+    if k >= PARALLEL_METRICS:
+        _kernels.evaluate_cover_parallel(*args, np.empty((k, m)), np.empty((k, m), dtype=np.bool_), cap,
+                                         coverage, speed, strain, detached, ambiguous)
+    else:
+        _kernels.evaluate_cover(*args, cap, coverage, speed, strain, detached, ambiguous)
+    if ambiguous.any():
+        _fix_ambiguous(coverage, ambiguous, xs, centers, radii, margin, directions, 12.0)
+    cap, coverage, speed, strain, detached = (a.reshape(lead) for a in (cap, coverage, speed, strain, detached))
+    score = drape_score_cover(cap, speed, cfg)
+    terms = cover_reward_terms(score, torn_step, cfg, prev_score)
+    destroyed = (np.asarray(torn_total) > cfg.destroy_fraction * rest.shape[0]) | detached
+    out = {
+        "drape_score": score,
+        "cap_cover": cap,
+        "mean_speed": speed,
+        "coverage": coverage,
+        "max_strain": strain,
+        "destroyed": destroyed,
+        "is_success": (score >= cfg.success_score) & ~destroyed,
+        **terms,
+    }
+    out["reward"] = terms["reward_drape"] + terms["reward_tear"]
+    return out
+
+
 class BatchMetrics:
     """:func:`evaluate` for a batch of cloths of one model, with the model's arrays checked once
     (the native vector env calls it every step). ``x``, ``alive``, ``reference``, ``centers``,
@@ -783,7 +909,13 @@ class BatchMetrics:
         self._directions = np.ascontiguousarray(_float_array("directions", directions, (None, 3)))
         self._margin = 0.75 * cfg.size / (cfg.cols - 1)
 
-    def __call__(self, x, alive, torn_step, torn_total, reference, prev_distance, centers, radii):
+    def __call__(self, x, alive, torn_step, torn_total, reference, prev_distance, centers, radii, v=None,
+                 free=None):
+        """``reference`` None and ``v`` (B, N, 3), ``free`` (indices) with the objective "cover"."""
+        if self.cfg.objective == "cover":
+            return _cover_metrics(x, v, alive, self._springs, self._rest, self._handle, free, centers, radii,
+                                  self._margin, self._directions, torn_step, torn_total, self.cfg,
+                                  prev_distance, x.shape[:1])
         return _metrics(x, reference, alive, self._springs, self._rest, self._handle, centers, radii,
                         self._margin, self._directions, torn_step, torn_total, self.cfg, prev_distance,
                         x.shape[:1])

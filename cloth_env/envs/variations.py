@@ -47,8 +47,8 @@ from ..sim.state import ClothState
 from . import task
 from .task import TaskConfig
 
-SPLITS = {"train": 0, "test": 1}  # split → spawn key of its seed stream (disjoint streams)
-DEFAULT_SIZES = {"train": 500, "test": 100}
+SPLITS = {"train": 0, "test": 1, "validation": 2}  # split → spawn key of its seed stream (disjoint streams)
+DEFAULT_SIZES = {"train": 500, "test": 100, "validation": 100}
 SEED = 20261214
 MAX_TARGET_STRAIN = 0.10
 MIN_COVERAGE = 0.25
@@ -276,6 +276,8 @@ def simulate(base: TaskConfig, space: VariationSpace, cand: dict, substeps: int,
     The target is the nominal run's final cloth. The noisy runs make *reachable* mean reachable
     from the episodes' start distribution: a drape that the plan only hits from one exact start
     (the cloth tips to either side of the sphere) is rejected."""
+    if base.objective == "cover":  # a geometric score: no target drape, so no rollout but the settling
+        return settle(base, space, cand, substeps, progress)
     b = cand["sphere_radius"].shape[0]
     r = 1 + ROBUST_RUNS
     phys = physics_base(base, space)
@@ -338,6 +340,33 @@ def simulate(base: TaskConfig, space: VariationSpace, cand: dict, substeps: int,
             "torn": torn}
 
 
+def settle(base: TaskConfig, space: VariationSpace, cand: dict, substeps: int,
+           progress: str | None = None) -> dict:
+    """Settle every candidate (``task.SETTLE_STEPS`` control steps, one batch): the variations of
+    an objective that needs no target drape (``objective="cover"``). Valid by construction: the
+    space keeps every scene physically sound (the pin within 1–2 cm of the cloth height), and a
+    scene is kept only if its cloth settled finite and untorn."""
+    b = cand["sphere_radius"].shape[0]
+    scene = task.build_scene(physics_base(base, space))
+    proto = Variations(base, space, "candidates", dict(cand), substeps)
+    solver = task.make_solver(base, scene, batch=b, params=proto.cloth_params(np.arange(b)),
+                              substeps=substeps)
+    state = solver.make_state()
+    state.x[:, :, 2] += (cand["pin_height"] - base.pin_height)[:, None]  # pin height moves the cloth
+    wind = cand["wind"] if scene.wind is not None else None
+    torn = np.zeros(b, dtype=np.int64)
+    finite = np.ones(b, dtype=bool)
+    bar = _Progress(task.SETTLE_STEPS, progress or "", progress is not None)
+    for _ in range(task.SETTLE_STEPS):
+        info = solver.step(state, control=Control(handle_velocity=np.zeros((b, 3)), wind=wind))
+        torn += info.torn
+        finite &= info.finite
+        bar.update()
+    bar.close()
+    return {**cand, "settled_x": state.x.copy(), "settled_v": state.v.copy(),
+            "settled_alive": state.alive.copy(), "valid": finite & (torn == 0), "torn": torn}
+
+
 def generate(base: TaskConfig, space: VariationSpace, split: str, n: int, seed: int = SEED,
              substeps: int | None = None, progress: bool = True) -> Variations:
     """Draw candidates from the split's seed stream in chunks, simulate them in batch, keep the
@@ -348,7 +377,8 @@ def generate(base: TaskConfig, space: VariationSpace, split: str, n: int, seed: 
         substeps = set_substeps(base, space)
     kept: dict[str, list] = {}
     count, drawn = 0, 0
-    chunk = max(16, int(n * 1.25))
+    # Valid by construction (objective "cover"): draw just enough; else a quarter more than needed.
+    chunk = n if base.objective == "cover" else max(16, int(n * 1.25))
     while count < n:
         cand = space.sample(rng, base, chunk)
         desc = f"cloth-env: {split} variations, {count}/{n} kept, simulating {chunk} candidates"
@@ -402,8 +432,9 @@ def _source_hash() -> str:
 
 def cache_key(base: TaskConfig, space: VariationSpace, split: str, n: int, seed: int,
               substeps: int) -> str:
-    # The variations are generated in float64 whatever the env's kernel precision (``dtype``).
-    base_dict = {k: v for k, v in base.to_dict().items() if k != "dtype"}
+    # The plan's rollouts run in float64 whatever the env's kernel precision (``dtype``); the
+    # cover objective's settling runs at the env's own precision, so its key has the dtype.
+    base_dict = {k: v for k, v in base.to_dict().items() if k != "dtype" or base.objective == "cover"}
     spec = {"base": base_dict, "space": dataclasses.asdict(space),
             "split": split, "n": n, "seed": seed, "substeps": substeps,
             "max_target_strain": MAX_TARGET_STRAIN, "min_coverage": MIN_COVERAGE,

@@ -5,7 +5,7 @@ call runs every substep of every cloth (the kernels' ``prange`` loops run over a
 and particles at once), and the task (reward, termination, info) is evaluated on the whole batch
 by the same array functions of :mod:`cloth_env.envs.task` that the single env uses. Each sub-env
 has its own ``np.random.Generator`` (seed ``s + i``), so for the same seeds and actions a batch
-reproduces ``gymnasium.vector.SyncVectorEnv`` over :class:`ClothDragEnv` (tests/test_vector.py).
+reproduces ``gymnasium.vector.SyncVectorEnv`` over :class:`ClothDragEnv` (tests/envs/test_vector.py).
 
     envs = gym.make_vec("ClothDrag-v0", num_envs=16, vectorization_mode="vector_entry_point")
 
@@ -114,7 +114,8 @@ class ClothDragVectorEnv(VectorEnv):
                                            params=var.cloth_params(np.zeros(b, np.int64)),
                                            substeps=var.substeps)
         self._variation = np.zeros(b, dtype=np.int64)
-        self._targets = np.repeat(np.asarray(twin.target)[None], b, 0)
+        self._targets = None if twin.target is None else np.repeat(np.asarray(twin.target)[None], b, 0)
+        self._free = twin._free
         self._spheres = np.repeat(twin._sphere[None], b, 0)
         self._centers, self._radii = np.zeros((b, 3)), np.zeros(b)  # contiguous copies of _spheres
         self._metric_fn = task.BatchMetrics(self.cfg, self.model.springs, self.model.rest_length,
@@ -244,7 +245,7 @@ class ClothDragVectorEnv(VectorEnv):
 
         unstable = ~finite
         live = stepping & finite
-        prev = np.where(resetting, np.nan, self._metrics["drape_distance"])  # NaN: reset rows start afresh
+        prev = np.where(resetting, np.nan, self._metrics[task.potential_key(cfg)])  # NaN: reset rows start afresh
         metrics = self._evaluate(torn, prev)
         obs = self._observe()
         if unstable.any():  # unstable rows keep their last finite metrics and obs
@@ -402,7 +403,8 @@ class ClothDragVectorEnv(VectorEnv):
             self._variation[rows] = idx
             if params:
                 self.solver.set_params(rows, var.cloth_params(idx))
-            self._targets[rows] = var.target[idx]
+            if self._targets is not None:
+                self._targets[rows] = var.target[idx]
             self._spheres[rows, :3] = var.sphere_center[idx]
             self._spheres[rows, 3] = var.sphere_radius[idx]
             if var.space.wind is not None:
@@ -440,7 +442,7 @@ class ClothDragVectorEnv(VectorEnv):
         self._centers[...] = self._spheres[:, :3]
         self._radii[...] = self._spheres[:, 3]
         out = self._metric_fn(self.state.x, self.state.alive, torn, self._torn_total, self._targets,
-                              prev_distance, self._centers, self._radii)
+                              prev_distance, self._centers, self._radii, self.state.v, self._free)
         return {k: np.array(v) for k, v in out.items()}
 
     def _info(self, metrics: dict, torn: np.ndarray, instability: np.ndarray, rows: np.ndarray) -> dict:

@@ -83,6 +83,10 @@ def non_negative(name: str, value: Any, *, allow_inf: bool = False, none: bool =
     v = real(name, value, allow_inf=allow_inf, none=none, expect=expect)
     if v is not None and v < 0.0:
         raise _fail_value(name, _or_none(expect, none), value)
+    if v == 0.0:
+        # -0.0 is a valid 0 but not to NumPy's samplers (uniform(-a, a) has high - low = -0.0,
+        # normal(0, -0.0) a negative scale): normalise it. Every other value keeps its bits.
+        v = 0.0
     return v
 
 
@@ -131,6 +135,26 @@ def choice(name: str, value: Any, options, *, none: bool = False):
     if value not in options:
         raise _fail_value(name, expect, value)
     return value
+
+
+class Choices(list):
+    """The allowed strings of argument ``name``, as a list whose ``in`` test raises
+    :class:`ArgumentTypeError` for a value that is neither a string nor None.
+
+    For ``metadata["render_modes"]``: ``gymnasium.make`` tests ``render_mode not in
+    env_creator.metadata["render_modes"]`` before it calls the entry point (and then
+    ``render_mode.endswith(...)``, an ``AttributeError`` for ``render_mode=3``), so this test is
+    the first of this package's code a bad ``render_mode`` meets. For strings and None it is a
+    plain list's ``in``."""
+
+    def __init__(self, name: str, options) -> None:
+        super().__init__(options)
+        self.name = name
+
+    def __contains__(self, value: Any) -> bool:
+        if value is not None and not isinstance(value, str):
+            raise _fail_type(self.name, f"None or one of {list(self)}", value)
+        return super().__contains__(value)
 
 
 def instance(name: str, value: Any, types, expect: str, *, none: bool = False):

@@ -78,7 +78,7 @@ class ClothModel:
                      "family", "pinned", "incidence", "incidence_sign"):
             check.instance(name, getattr(self, name), np.ndarray, "a NumPy array (use build_grid_cloth)")
             getattr(self, name).setflags(write=False)
-        check.integer("rows", self.rows, 1)  # 1: a line of particles (tests/test_integrators.py)
+        check.integer("rows", self.rows, 1)  # 1: a line of particles (tests/sim/test_integrators.py)
         check.integer("cols", self.cols, 1)
         check.positive("width", self.width)
         check.positive("height", self.height)

@@ -100,6 +100,22 @@ def _cloth_limits(model, drag, params: ClothParams, spec: IntegratorSpec,
     return omega, h
 
 
+MAX_SUBSTEPS = 10_000_000  # the largest substep count a solver takes (per control step)
+
+
+def _auto_substeps(dt: float, safety: float, h_max: float, integrator: str, which: str) -> int:
+    """Fewest substeps of ``dt`` within ``safety`` × ``h_max``; a ``ValueError`` naming ``dt`` and
+    its allowed range if that is more than :data:`MAX_SUBSTEPS` (a control step too long to
+    simulate, not a substep count the caller chose)."""
+    ratio = dt / (safety * h_max)
+    if not ratio <= MAX_SUBSTEPS:
+        dt_max = MAX_SUBSTEPS * safety * h_max
+        raise ValueError(f"dt must be a real number in (0, {dt_max:.3g}] s for {which} with {integrator}: at "
+                         f"safety={safety:g} × its stability bound {h_max:.3g} s, dt={dt!r} needs more than "
+                         f"{MAX_SUBSTEPS:,} substeps per control step")
+    return max(1, math.ceil(ratio))
+
+
 def stable_substeps(scene: Scene, dt: float, params: ClothParams | None = None,
                     integrator: str = "semi_implicit", safety: float = 0.5,
                     bound: str = "gershgorin") -> int:
@@ -125,7 +141,8 @@ def stable_substeps(scene: Scene, dt: float, params: ClothParams | None = None,
     if not h_max > 0.0:
         raise ValueError(f"{integrator} is unstable at every step size for this scene (no damping: its "
                          "stability bound is 0); add spring damping or drag, or choose another integrator")
-    return max(1, math.ceil(dt / (safety * h_max)))
+    which = "this scene" if params is None else "the stiffest cloth of params"
+    return _auto_substeps(dt, safety, h_max, integrator, which)
 
 
 @dataclass
@@ -235,7 +252,7 @@ class Solver:
         self.chebyshev_rho = 0.0 if chebyshev_rho is None else chebyshev_rho
         check.choice("on_nonfinite", on_nonfinite, ("raise", "flag"))
         allow_unstable = check.boolean("allow_unstable", allow_unstable)
-        substeps = check.integer("substeps", substeps, 1, 10_000_000, none=True)
+        substeps = check.integer("substeps", substeps, 1, MAX_SUBSTEPS, none=True)
         self.scene = scene
         self.model = model = scene.model
         self.dt = check.positive("dt", dt)
@@ -265,8 +282,9 @@ class Solver:
                              "its stability bound is 0); add spring damping or drag, or choose "
                              "another integrator")
         if substeps is None:
-            substeps = max(1, math.ceil(self.dt / (self.safety * self.h_max))) if self.spec.explicit else 1
-        self.substeps = check.integer("substeps", substeps, 1, 10_000_000)
+            substeps = (_auto_substeps(self.dt, self.safety, self.h_max, integrator, which)
+                        if self.spec.explicit else 1)
+        self.substeps = check.integer("substeps", substeps, 1, MAX_SUBSTEPS)
         self.h = self.dt / self.substeps
         if self.spec.explicit and self.h > self.h_max and not allow_unstable:
             raise ValueError(

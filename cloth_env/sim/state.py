@@ -79,7 +79,10 @@ class ClothState:
             arrays = {k: np.array(check.array(f"state dict['{k}']", d[k])) for k in ("x", "v", "alive", "t")}
         except KeyError as e:
             raise ValueError(f"state dict must have the keys x, v, alive, t; missing {e.args[0]!r}") from None
-        return cls(**arrays)
+        try:
+            return cls(**arrays)
+        except ValueError as e:  # the entries' shapes disagree: say where they came from
+            raise type(e)(f"state dict: {e}") from None
 
     def save(self, path) -> None:
         np.savez(path, **self.to_dict())

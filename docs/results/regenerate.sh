@@ -15,6 +15,17 @@ run() {  # run NAME COMMAND...: skipped unless selected; prints the wall time
     echo "<<< $name: $((SECONDS - t0)) s" >&2
 }
 SELECTED=("$@")
+# The per-episode evaluation files (--json) of the v1 recipes are not kept in docs/: git has them at
+# bb66434. with_stored COMMAND...: copy them to runs/stored/ (once), then run COMMAND.
+with_stored() {
+    mkdir -p runs/stored
+    local f
+    for f in $(git ls-tree --name-only bb66434 docs/ | grep -E '_(heldout|own)\.json$'); do
+        f=${f#docs/}
+        [ -f "runs/stored/$f" ] || git show "bb66434:docs/$f" > "runs/stored/$f"
+    done
+    "$@"
+}
 export MPLBACKEND=Agg SDL_VIDEODRIVER=dummy
 run kernel     python -m cloth_env.bench.kernel --md $R/kernel.md
 run features   python -m cloth_env.bench.features --md $R/features.md
@@ -30,7 +41,8 @@ run envspeed   python -m agents.baselines --bench --md $R/baselines_bench.md
 run throughput python -m cloth_env.bench.throughput --quick --md $R/throughput.md
 run soak       env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.soak --steps 24000 --seed 3000000 --md $R/soak.md
 run stability  env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.stability
-run accuracy   env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.accuracy --quick --out $R/accuracy_quick
+# (its CSV files and plot go to /tmp: the page shows the table only)
+run accuracy   bash -c "NUMBA_NUM_THREADS=1 python -m cloth_env.bench.accuracy --quick --out /tmp/accuracy_quick && cp /tmp/accuracy_quick/accuracy.md $R/accuracy_quick/accuracy.md"
 run projective env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.projective --quick --md $R/projective.md
 run vs_rev     env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.vs_rev 7 --cpu --md $R/vs_rev.md
 # Issue 14: the speed levers, the fast setting's backends, float32, the stiff cloth, the margin.
@@ -53,22 +65,7 @@ W="python -m cloth_env.bench._report"
 run stage_cost $W --md $R/stage_cost.md -- python docs/examples/stage_cost.py
 run drape_basins $W --md $R/drape_basins.md -- python docs/examples/drape_basins.py
 run noise_tears $W --md $R/noise_tears.md -- python docs/examples/noise_tears.py
-run residual_noise $W --md $R/residual_noise.md -- python docs/examples/residual_noise.py
-run residual_noise_ap $W --md $R/residual_noise_after_plan.md -- python docs/examples/residual_noise.py --after-plan
-run sde_noise env NUMBA_NUM_THREADS=1 $W --md $R/sde_noise.md -- python docs/examples/sde_noise.py
-run sde_noise_2t env NUMBA_NUM_THREADS=2 $W --md $R/sde_noise_2threads.md -- python docs/examples/sde_noise.py
-run plan_paths env NUMBA_NUM_THREADS=1 $W --md $R/plan_paths.md -- python docs/examples/plan_paths.py
-run end_offset_oracle $W --md $R/end_offset_oracle.md -- python docs/examples/end_offset_oracle.py --scenes 100 --offset 0.03 0.012
 run policy_cost $W --md $R/policy_cost_amd.md -- python docs/examples/policy_cost.py
-run scene_profile_res $W --md $R/scene_profile_res.md -- python docs/examples/scene_profile.py docs/ppo_v1_fskmv32_heldout.json docs/ppo_v1_res_heldout.json docs/ppo_v1_res3_heldout.json
-run scene_profile_resap $W --md $R/scene_profile_resap.md -- python docs/examples/scene_profile.py docs/ppo_v1_fskmv32_heldout.json docs/ppo_v1_res_heldout.json docs/ppo_v1_resap_heldout.json
-run scene_profile_bc $W --md $R/scene_profile_bc.md -- python docs/examples/scene_profile.py docs/ppo_v1_resap_heldout.json docs/ppo_v1_bc_heldout.json docs/bc_oracle_heldout.json
-run scene_profile_reslam $W --md $R/scene_profile_reslam.md -- python docs/examples/scene_profile.py docs/ppo_v1_res_heldout.json docs/ppo_v1_reslam_heldout.json
-run scene_profile_reslr $W --md $R/scene_profile_reslr.md -- python docs/examples/scene_profile.py docs/ppo_v1_resap_heldout.json docs/ppo_v1_reslr_heldout.json
-run scene_profile_reslr2 $W --md $R/scene_profile_reslr2.md -- python docs/examples/scene_profile.py docs/ppo_v1_resap_heldout.json docs/ppo_v1_reslr_heldout.json docs/ppo_v1_reslr2_heldout.json docs/ppo_v1_reslrnk_heldout.json
-run scene_profile_reslrnk $W --md $R/scene_profile_reslrnk.md -- python docs/examples/scene_profile.py docs/ppo_v1_reslr_heldout.json docs/ppo_v1_reslrnk_heldout.json
-run scene_profile_ressc $W --md $R/scene_profile_ressc.md -- python docs/examples/scene_profile.py docs/ppo_v1_reslr_heldout.json docs/ppo_v1_ressc_heldout.json
-run scene_profile_resdz $W --md $R/scene_profile_resdz.md -- python docs/examples/scene_profile.py docs/ppo_v1_reslr_heldout.json docs/ppo_v1_ressc_heldout.json docs/ppo_v1_resdz_heldout.json
 # These need the local runs (runs/ is not kept): the commands are on the performance and training pages.
 run policy_end $W --md $R/policy_end_fast.md -- python docs/examples/policy_end.py runs/diag_def0 runs/ppo_nf0 runs/ppo_nf1 --episodes 20 --env-kwargs substep_bound=spectral substep_safety=0.9 dtype=float32
 run policy_end_def $W --md $R/policy_end_def.md -- python docs/examples/policy_end.py runs/diag_def0 runs/ppo_nf0 --episodes 20 --env-kwargs substep_bound=gershgorin substep_safety=0.5 dtype=float64
@@ -76,31 +73,7 @@ run eval_curve_nf $W --md $R/eval_curve_nf.md -- python docs/examples/eval_curve
 run eval_curve_nf_1m $W --md $R/eval_curve_nf_1m.md -- python docs/examples/eval_curve.py runs/ppo_nf0 runs/ppo_nf1 --every 3
 run update_threads_v0 $W --md $R/update_threads_v0_amd.md -- python docs/examples/train_stats.py runs/thr0_a1 runs/thr0_b1 runs/thr0_a2 runs/thr0_b2
 run update_threads $W --md $R/update_threads_amd.md -- python docs/examples/train_stats.py runs/thr_a1 runs/thr_b1 runs/thr_a2 runs/thr_b2
-run res_stats $W --md $R/ppo_v1_res_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1res_s0 runs/ppo_v1res_s1 runs/ppo_v1res_s2
-run res_updates $W --md $R/ppo_update_size_res.md -- python docs/examples/ppo_update_size.py runs/ppo_v1res_s0 runs/ppo_v1res_s1 runs/ppo_v1res_s2
-run res3_stats $W --md $R/ppo_v1_res3_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1res3_s0 runs/ppo_v1res3_s1 runs/ppo_v1res3_s2
-run res3_updates $W --md $R/ppo_update_size_res3.md -- python docs/examples/ppo_update_size.py runs/ppo_v1res3_s0 runs/ppo_v1res3_s1 runs/ppo_v1res3_s2
-run resap_stats $W --md $R/ppo_v1_resap_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1resap_s0 runs/ppo_v1resap_s1 runs/ppo_v1resap_s2
-run resap_updates $W --md $R/ppo_update_size_resap.md -- python docs/examples/ppo_update_size.py runs/ppo_v1resap_s0 runs/ppo_v1resap_s1 runs/ppo_v1resap_s2
-# runs/end_offset_grid.npz: NUMBA_NUM_THREADS=2 python docs/examples/end_offset_learnable.py --offset 0.015 0.03 --save runs/end_offset_grid.npz (33 min)
-run end_offset_learnable $W --md $R/end_offset_learnable.md -- python docs/examples/end_offset_learnable.py --load runs/end_offset_grid.npz --write-teacher runs/end_offset_oracle_teacher.npz 0.03 oracle 0.01
-run bc_stats $W --md $R/ppo_v1_bc_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1bc_s0 runs/ppo_v1bc_s1 runs/ppo_v1bc_s2
-run bc_updates $W --md $R/ppo_update_size_bc.md -- python docs/examples/ppo_update_size.py runs/ppo_v1bc_s0 runs/ppo_v1bc_s1 runs/ppo_v1bc_s2
-run reslam_stats $W --md $R/ppo_v1_reslam_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1reslam_s0 runs/ppo_v1reslam_s1 runs/ppo_v1reslam_s2
-run reslam_updates $W --md $R/ppo_update_size_reslam.md -- python docs/examples/ppo_update_size.py runs/ppo_v1reslam_s0 runs/ppo_v1reslam_s1 runs/ppo_v1reslam_s2
-run reslr_stats $W --md $R/ppo_v1_reslr_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1reslr_s0 runs/ppo_v1reslr_s1 runs/ppo_v1reslr_s2
-run reslr2_stats $W --md $R/ppo_v1_reslr2_probe_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1reslr2_s0
-run reslr_updates $W --md $R/ppo_update_size_reslr.md -- python docs/examples/ppo_update_size.py runs/ppo_v1reslr_s0 runs/ppo_v1reslr_s1 runs/ppo_v1reslr_s2
-run reslr2_3_stats $W --md $R/ppo_v1_reslr2_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1reslr2_s0 runs/ppo_v1reslr2_s1 runs/ppo_v1reslr2_s2
-run reslr2_updates $W --md $R/ppo_update_size_reslr2.md -- python docs/examples/ppo_update_size.py runs/ppo_v1reslr2_s0 runs/ppo_v1reslr2_s1 runs/ppo_v1reslr2_s2
-run reslrnk_stats $W --md $R/ppo_v1_reslrnk_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1reslrnk_s0 runs/ppo_v1reslrnk_s1 runs/ppo_v1reslrnk_s2
-run reslrnk_updates $W --md $R/ppo_update_size_reslrnk.md -- python docs/examples/ppo_update_size.py runs/ppo_v1reslrnk_s0 runs/ppo_v1reslrnk_s1 runs/ppo_v1reslrnk_s2
-run ressc_stats $W --md $R/ppo_v1_ressc_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1_ressc_s0 runs/ppo_v1_ressc_s1 runs/ppo_v1_ressc_s2
-run ressc_updates $W --md $R/ppo_update_size_ressc.md -- python docs/examples/ppo_update_size.py runs/ppo_v1_ressc_s0 runs/ppo_v1_ressc_s1 runs/ppo_v1_ressc_s2
 run resdz_stats $W --md $R/ppo_v1_resdz_train_stats.md -- python docs/examples/train_stats.py runs/ppo_v1_resdz_s0 runs/ppo_v1_resdz_s1 runs/ppo_v1_resdz_s2
-run resdz_updates $W --md $R/ppo_update_size_resdz.md -- python docs/examples/ppo_update_size.py runs/ppo_v1_resdz_s0 runs/ppo_v1_resdz_s1 runs/ppo_v1_resdz_s2
-run residual_offsets $W --md $R/residual_offsets.md -- env NUMBA_NUM_THREADS=2 python docs/examples/residual_offsets.py runs/ppo_v1_ressc_s0 runs/ppo_v1_ressc_s1 runs/ppo_v1_ressc_s2 runs/ppo_v1_resdz_s0 runs/ppo_v1_resdz_s1 runs/ppo_v1_resdz_s2 --scenes 40 --deadzone 0.1
-run residual_offsets_train $W --md $R/residual_offsets_train.md -- env NUMBA_NUM_THREADS=1 python docs/examples/residual_offsets.py runs/ppo_v1_ressc_s0 runs/ppo_v1_ressc_s1 runs/ppo_v1_ressc_s2 --split train --scenes 40 --deadzone 0.1
 run drape_shift $W --md $R/drape_shift.md -- python docs/examples/drape_shift.py
 run target_predictability $W --md $R/target_predictability.md -- python docs/examples/target_predictability.py
 run ex_sim     $W --md $R/simulator_quickstart.md --code -- python docs/examples/simulator_quickstart.py
@@ -111,9 +84,7 @@ run image_speed $W --md $R/image_throughput.md -- python docs/examples/image_thr
 run image_obs  $W --md $R/image_obs.md -- env PYTHONPATH=. python docs/examples/image_obs.py
 run ex_integ   $W --md $R/integrators_table.md -- python docs/examples/integrators_table.py
 # Stored results of runs that cannot be re-run here (the trained models are gone): tables from their JSON.
-for f in ppo_results ppo_q_results ppo_finetune_results ppo_aligned_results ppo_aligned_68min_results; do
-    run "$f" python -m agents.evaluate --from-json docs/$f.json --md $R/$f.md
-done
+run ppo_results python -m agents.evaluate --from-json docs/ppo_results.json --md $R/ppo_results.md
 run rllib_eval python -m agents.evaluate --from-json docs/rllib/eval.json --md $R/rllib_eval.md
 run soak_fast_total $W --md $R/soak_fast_totals.md -- python docs/examples/soak_totals.py docs/soak/fast_seed_0.log docs/soak/fast_seed_1000000.log
 run soak_fast32_total $W --md $R/soak_fast32_totals.md -- python docs/examples/soak_totals.py docs/soak/fast32_seed_0.log docs/soak/fast32_seed_1000000.log
@@ -121,15 +92,13 @@ run soak_limit_total $W --md $R/soak_strain_limit_totals.md -- python docs/examp
 run ppo_px     python -m agents.evaluate --from-json docs/ppo_px_results.json --md $R/ppo_px_results.md
 run ppo_v1n    python -m agents.evaluate --from-json docs/ppo_v1n_results.json --md $R/ppo_v1n_results.md
 run ppo_nf     python -m agents.evaluate --from-json docs/ppo_nf_results.json --md $R/ppo_nf_results.md
-for f in ppo_v1_heldout ppo_v1_fast_heldout ppo_v1_sfkl_heldout ppo_v1_fsk_heldout ppo_v1_fsk_own ppo_v1_fskl_own ppo_v1_fsks_heldout ppo_v1_fsks_own ppo_v1_fskm_heldout ppo_v1_fskm_own ppo_v1_fskmv_heldout ppo_v1_fskmv_own ppo_v1_fskmv32_heldout ppo_v1_fskmv32_own ppo_v1_fskmvt_heldout ppo_v1_res_heldout ppo_v1_res_own ppo_v1_res3_heldout ppo_v1_res3_own ppo_v1_resap_heldout ppo_v1_resap_own ppo_v1_bc_heldout ppo_v1_bc_own bc_oracle_heldout bc_oracle_own ppo_v1_reslam_heldout ppo_v1_reslam_own ppo_v1_reslr_heldout ppo_v1_reslr_own ppo_v1_reslr2_probe_heldout ppo_v1_reslr2_heldout ppo_v1_reslr2_own ppo_v1_reslrnk_heldout ppo_v1_reslrnk_own ppo_v1_ressc_heldout ppo_v1_ressc_own ppo_v1_resdz_heldout ppo_v1_resdz_own; do
-    run "$f" python -m agents.evaluate --from-json docs/$f.json --md $R/$f.md
+for f in ppo_v1_resdz_heldout ppo_v1_resdz_own; do
+    run "$f" with_stored python -m agents.evaluate --from-json runs/stored/$f.json --md $R/$f.md
 done
-run zoo_v1     python -m agents.evaluate --from-json docs/zoo_v1_results.json --md $R/zoo_v1.md
-run heldout_summary $W --md $R/heldout_summary.md -- python docs/examples/heldout_summary.py "ppo_v1var: the v1 entry=docs/ppo_v1_heldout.json" "ppo_v1sfkl: + sphere frame, target_kl 0.03=docs/ppo_v1_sfkl_heldout.json" "ppo_v1fsk: + fast setting=docs/ppo_v1_fsk_heldout.json" "ppo_v1fsks: fsk + log_std_init -1.6=docs/ppo_v1_fsks_heldout.json" "ppo_v1fskm: fsk + material observed=docs/ppo_v1_fskm_heldout.json" "ppo_v1fskmv: fskm + velocities observed=docs/ppo_v1_fskmv_heldout.json" "ppo_v1fskmv32: fskmv + 32 cloths=docs/ppo_v1_fskmv32_heldout.json" "ppo_v1fskmvt: fskmv + target observed=docs/ppo_v1_fskmvt_heldout.json" "ppo_v1res: fskmv32 + residual on the plan=docs/ppo_v1_res_heldout.json" "ppo_v1res3: res, log_std_init -3.0=docs/ppo_v1_res3_heldout.json" "ppo_v1resap: res, only after the plan=docs/ppo_v1_resap_heldout.json" "bc_oracle: clone of the oracle (no PPO)=docs/bc_oracle_heldout.json" "ppo_v1bc: resap from the clone=docs/ppo_v1_bc_heldout.json" "ppo_v1reslam: res, gae_lambda 0.99=docs/ppo_v1_reslam_heldout.json" "ppo_v1reslr: resap, learning rate 5e-5=docs/ppo_v1_reslr_heldout.json" "ppo_v1reslr2: resap, learning rate 2e-5=docs/ppo_v1_reslr2_heldout.json" "ppo_v1reslrnk: reslr without target_kl, 25 min=docs/ppo_v1_reslrnk_heldout.json" "ppo_v1_ressc: reslr, residual_scale 0.025=docs/ppo_v1_ressc_heldout.json" "ppo_v1_resdz: reslr, residual_deadzone 0.1=docs/ppo_v1_resdz_heldout.json"
-run heldout_by_shift $W --md $R/heldout_by_shift.md -- python docs/examples/heldout_by_shift.py docs/ppo_v1_heldout.json docs/ppo_v1_sfkl_heldout.json docs/ppo_v1_fsk_heldout.json docs/ppo_v1_fsks_heldout.json docs/ppo_v1_fskm_heldout.json docs/ppo_v1_fskmv_heldout.json docs/ppo_v1_fskmv32_heldout.json docs/ppo_v1_res_heldout.json docs/ppo_v1_res3_heldout.json docs/ppo_v1_resap_heldout.json docs/bc_oracle_heldout.json docs/ppo_v1_bc_heldout.json docs/ppo_v1_reslam_heldout.json docs/ppo_v1_reslr_heldout.json docs/ppo_v1_reslr2_heldout.json docs/ppo_v1_reslrnk_heldout.json docs/ppo_v1_ressc_heldout.json docs/ppo_v1_resdz_heldout.json
+run heldout_summary with_stored $W --md $R/heldout_summary.md -- python docs/examples/heldout_summary.py "ppo_v1var: the v1 entry=runs/stored/ppo_v1_heldout.json" "ppo_v1sfkl: + sphere frame, target_kl 0.03=runs/stored/ppo_v1_sfkl_heldout.json" "ppo_v1fsk: + fast setting=runs/stored/ppo_v1_fsk_heldout.json" "ppo_v1fsks: fsk + log_std_init -1.6=runs/stored/ppo_v1_fsks_heldout.json" "ppo_v1fskm: fsk + material observed=runs/stored/ppo_v1_fskm_heldout.json" "ppo_v1fskmv: fskm + velocities observed=runs/stored/ppo_v1_fskmv_heldout.json" "ppo_v1fskmv32: fskmv + 32 cloths=runs/stored/ppo_v1_fskmv32_heldout.json" "ppo_v1fskmvt: fskmv + target observed=runs/stored/ppo_v1_fskmvt_heldout.json" "ppo_v1res: fskmv32 + residual on the plan=runs/stored/ppo_v1_res_heldout.json" "ppo_v1res3: res, log_std_init -3.0=runs/stored/ppo_v1_res3_heldout.json" "ppo_v1resap: res, only after the plan=runs/stored/ppo_v1_resap_heldout.json" "bc_oracle: clone of the oracle (no PPO)=runs/stored/bc_oracle_heldout.json" "ppo_v1bc: resap from the clone=runs/stored/ppo_v1_bc_heldout.json" "ppo_v1reslam: res, gae_lambda 0.99=runs/stored/ppo_v1_reslam_heldout.json" "ppo_v1reslr: resap, learning rate 5e-5=runs/stored/ppo_v1_reslr_heldout.json" "ppo_v1reslr2: resap, learning rate 2e-5=runs/stored/ppo_v1_reslr2_heldout.json" "ppo_v1reslrnk: reslr without target_kl, 25 min=runs/stored/ppo_v1_reslrnk_heldout.json" "ppo_v1_ressc: reslr, residual_scale 0.025=runs/stored/ppo_v1_ressc_heldout.json" "ppo_v1_resdz: reslr, residual_deadzone 0.1=runs/stored/ppo_v1_resdz_heldout.json"
 run soak_total $W --md $R/soak_totals.md -- python docs/examples/soak_totals.py docs/soak/seed_0.log docs/soak/seed_1000000.log docs/soak/seed_2000000.log
 run per_episode $W --md $R/ppo_per_episode.md -- python docs/examples/ppo_per_episode.py docs/ppo_results.json
-# (docs/results/stored/*.md: tables no output file holds, cut from the README by docs/results/stored/extract.sh)
+# (docs/results/stored/*.md: tables no output file holds, cut from the README at 5c188f8; each header gives its git command)
 # The integrators notebook's own (non-small) settings fail on the 8×8 cloth (a forced substep count
 # beyond the stability bound), so it is rendered with the tests' small settings.
 run nb_integ   env CLOTH_NB_SMALL=1 python docs/render_notebooks.py integrators

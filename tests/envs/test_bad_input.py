@@ -1,0 +1,713 @@
+"""Issue #13 §5: every public argument, given a wrong type or an out-of-range value, raises
+``TypeError`` (wrong type) or ``ValueError`` (out of range, NaN/inf, wrong shape) whose message
+names the argument and the allowed values; valid NumPy scalars are accepted.
+
+The tables are keyed by argument name and checked against the real signatures
+(``dataclasses.fields`` / ``inspect.signature``): an argument added later without an entry here
+fails :func:`test_every_argument_has_bad_values`. Wrong-type errors are
+``cloth_env.sim._validate.ArgumentTypeError``, a ``TypeError`` that is also a ``ValueError`` (the
+CLI scripts report bad input by catching ``ValueError``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+import pytest
+
+from cloth_env.envs.cloth_drag import ClothDragEnv
+from cloth_env.envs.task import TaskConfig
+from cloth_env.envs.vector import ClothDragVectorEnv
+from cloth_env.sim import (Box, Capsule, ClothModel, ClothState, Control, Plane, Scene, Solver, Sphere,
+                           SpringFamily, Tearing, Wind, build_grid_cloth, diagnostics, stable_substeps)
+from cloth_env.sim._validate import ArgumentTypeError
+from cloth_env.sim.model import _ell
+
+NAN, INF = math.nan, math.inf
+T, V = TypeError, ValueError
+SMALL = dict(rows=6, cols=6, max_force=4.5)  # 36 particles: the target drape is cheap
+
+
+class Bad(NamedTuple):
+    value: Any
+    exc: type  # T: wrong type, V: right type, value out of range
+    extra: dict | None = None  # other arguments the case needs
+    name: str | None = None  # text the message must contain, if not the argument's name
+
+
+def _expand(table: dict[str, list]) -> list[tuple[str, Bad]]:
+    return [(name, Bad(*b) if not isinstance(b, Bad) else b) for name, bads in table.items() for b in bads]
+
+
+def _ids(cases) -> list[str]:
+    return [f"{name}={b.value!r:.30}" for name, b in cases]
+
+
+def assert_raises_naming(exc: type, name: str, fn, *args, **kwargs) -> None:
+    """``fn`` raises ``exc`` and its message names ``name`` and what is allowed."""
+    with pytest.raises((TypeError, ValueError)) as info:
+        fn(*args, **kwargs)
+    e = info.value
+    assert isinstance(e, exc), f"{type(e).__name__} instead of {exc.__name__}: {e}"
+    if exc is V:  # out of range is a plain ValueError; only wrong types are TypeErrors
+        assert not isinstance(e, TypeError), f"a wrong value raised a TypeError: {e}"
+    else:
+        assert isinstance(e, ArgumentTypeError) or not isinstance(e, ValueError), e
+    msg = str(e)
+    assert name in msg, f"message does not name {name!r}: {msg}"
+    assert any(w in msg for w in ("must", "allowed", "need", "use")), f"message does not say what is allowed: {msg}"
+
+
+# Reusable rows. A number field gets a string, a bool and None (wrong types) and the values its range
+# excludes; a count also gets an integral float (a count is an int).
+def _positive(none_ok=False, inf_ok=False):
+    return ([("0.5", T), (True, T), (np.bool_(True), T), (1 + 2j, T), ([0.5], T)] + ([] if none_ok else [(None, T)])
+            + [(0.0, V), (-1.0, V), (NAN, V)] + ([] if inf_ok else [(INF, V)]))
+
+
+def _non_negative(none_ok=False, inf_ok=False):
+    return ([("0.5", T), (True, T), ([0.5], T)] + ([] if none_ok else [(None, T)])
+            + [(-1e-3, V), (NAN, V), (-INF, V)] + ([] if inf_ok else [(INF, V)]))
+
+
+def _count(lo, hi=None, none_ok=False):
+    rows = [("3", T), (float(lo + 1), T), (True, T), (np.float64(lo + 1), T)] + ([] if none_ok else [(None, T)])
+    return rows + [(lo - 1, V)] + ([] if hi is None else [(hi + 1, V)])
+
+
+def _vec3(none_ok=False):
+    return ([("abc", T), ({"x": 1.0}, T), ((1.0, "a", 2.0), T), ((True, 0.0, 0.0), T), (np.zeros(3, object), T)]
+            + ([] if none_ok else [(None, T)]) + [((0.0, 0.0), V), (0.5, V), ((0.0, NAN, 0.0), V), ((INF, 0, 0), V)])
+
+
+def _flag(none_ok=False):
+    return [(1, T), (0, T), ("yes", T), (np.float64(1.0), T)] + ([] if none_ok else [(None, T)])
+
+
+def _choice(bad_name):
+    return [(3, T), (None, T), ([bad_name], T), (bad_name, V)]
+
+
+# -- TaskConfig: every field ------------------------------------------------------------------------
+BAD_TASK = {
+    "rows": _count(3, 256),
+    "cols": _count(3, 256),
+    "size": _positive(),
+    "mass": _positive(),
+    "pin_height": _non_negative(),
+    "stiffness": _vec3() + [((-1.0, 1.0, 1.0), V), ((0.0, 1.0, 1.0), V, None, "stiffness[0]")],
+    "damping": _vec3() + [((0.0, -0.1, 0.0), V)],
+    "sphere_center": _vec3(),
+    "sphere_radius": _positive(),
+    "sphere": _flag(),
+    "friction": _non_negative(inf_ok=True),
+    "ground_friction": _non_negative(none_ok=True, inf_ok=True),
+    "max_force": _positive(none_ok=True, inf_ok=True),
+    "max_strain": _positive(none_ok=True, inf_ok=True),
+    "drag": _non_negative(none_ok=True),
+    "wind": _vec3(none_ok=True),
+    "gust_std": _non_negative(),
+    "gust_tau": _positive(),
+    "dt": _positive(),
+    "substeps": _count(1, 1_000_000, none_ok=True),
+    "integrator": _choice("leapfrog"),
+    "substep_bound": _choice("eigen"),
+    "substep_safety": [("0.5", T), (True, T), (None, T), (0.0, V), (1.5, V), (NAN, V)],
+    "dtype": _choice("float16") + [(np.float32, T), ("float32", V, {"integrator": "verlet"})],
+    "strain_limit": [("0.1", T), (True, T), ([0.1], T), (0.0, V), (-0.1, V), (11.0, V), (NAN, V), (INF, V),
+                     (0.1, V, {"integrator": "verlet"})],
+    # a count in [1, 100], and None without strain_limit (4: given alone)
+    "strain_limit_sweeps": [("3", T), (3.0, T), (True, T), (0, V, {"strain_limit": 0.1}),
+                            (101, V, {"strain_limit": 0.1}), (4, V)],
+    "max_handle_speed": _positive(),
+    "workspace_low": _vec3() + [((-1.0, -1.0, -0.1), V), ((1.0, 1.0, 1.0), V)],  # below ground; not < high
+    "workspace_high": _vec3() + [((0.3, 0.75, 0.9), V), ((-1.0, -1.0, 0.5), V)],  # excludes the handle; < low
+    "start_offset": _non_negative() + [(0.5, V)],  # the start leaves the workspace
+    "start_velocity_noise": _non_negative(),
+    "drape_scale": _positive(),
+    "reward_scale": _positive(none_ok=True),
+    "reward_mode": _choice("dense"),
+    "progress_epsilon": _positive(),
+    "success_distance": _positive(),
+    "tear_penalty": _non_negative(),
+    "destroy_fraction": [("0.1", T), (True, T), (None, T), (-0.1, V), (1.5, V), (NAN, V)],
+    "reference_steps": _count(1, 100_000),
+    "scripted_speed": _positive(),
+    "scripted_plan": _choice("zigzag"),
+    "handle_reach": _positive(none_ok=True),
+}
+FIELDS_WITHOUT_RANGE = {"sphere"}  # True/False: nothing is out of range
+
+# Valid NumPy values (and the Python type stored) of the fields whose default is None; the others
+# get the NumPy version of their default.
+GOOD_TASK_OPTIONAL = {"wind": (np.array([0.0, 0.5, 0.0], np.float32), tuple), "substeps": (np.int32(40), int),
+                      "reward_scale": (np.float32(0.04), float), "ground_friction": (np.float32(0.5), float),
+                      "max_strain": (np.float64(1.5), float), "handle_reach": (np.float32(0.45), float),
+                      "strain_limit": (np.float32(0.05), float),
+                      "strain_limit_sweeps": (np.int16(2), int, {"strain_limit": 0.05})}  # (, other fields)
+
+
+def _numpy_version(value):
+    if isinstance(value, bool):
+        return np.bool_(value)
+    if isinstance(value, int):
+        return np.int64(value)
+    if isinstance(value, float):
+        return np.float32(value)
+    if isinstance(value, tuple):
+        return np.array(value, np.float32)
+    return value  # strings stay strings
+
+
+TASK_CASES = _expand(BAD_TASK)
+
+
+@pytest.mark.parametrize("name,bad", TASK_CASES, ids=_ids(TASK_CASES))
+def test_task_config_field(name, bad):
+    assert_raises_naming(bad.exc, bad.name or name, TaskConfig, **{name: bad.value, **(bad.extra or {})})
+
+
+@pytest.mark.parametrize("field", [f.name for f in dataclasses.fields(TaskConfig)])
+def test_task_config_accepts_numpy_scalars(field):
+    default = getattr(TaskConfig(), field)
+    if default is None:
+        assert field in GOOD_TASK_OPTIONAL, f"add a valid NumPy value of {field} to GOOD_TASK_OPTIONAL"
+        value, expected_type, *others = GOOD_TASK_OPTIONAL[field]
+    else:
+        value, expected_type, others = _numpy_version(default), type(default), []
+    cfg = TaskConfig(**{field: value}, **(others[0] if others else {}))
+    got = getattr(cfg, field)
+    assert type(got) is expected_type  # stored as Python types: hashable, exact repr
+    if isinstance(got, tuple):
+        assert got == tuple(float(v) for v in value)
+    elif not isinstance(got, str):
+        assert got == value
+    hash(cfg)  # the target-drape cache keys on it
+
+
+def test_task_config_unknown_keyword():
+    assert_raises_naming(V, "bogus", TaskConfig.from_kwargs, bogus=1)
+
+
+def test_dt_that_needs_more_substeps_than_allowed():
+    """A control step too long for 10^7 stable substeps is a bad ``dt`` (not a bad ``substeps``,
+    which the caller did not give): the message names dt and its largest allowed value."""
+    for fn, kw in ((ClothDragEnv, {**SMALL, "dt": 1e12}), (Solver, {"scene": Scene(_model()), "dt": 1e12}),
+                   (stable_substeps, {"scene": Scene(_model()), "dt": 1e12})):
+        assert_raises_naming(V, "dt must be a real number in (0, ", fn, **kw)
+    # just below the limit: allowed, at most 10^7 substeps
+    sol = Solver(Scene(_model()), dt=0.05)
+    dt_max = 10_000_000 * sol.safety * sol.h_max
+    assert 9_990_000 <= stable_substeps(Scene(_model()), 0.999 * dt_max) <= 10_000_000
+
+
+@pytest.mark.parametrize("name", ["start_offset", "start_velocity_noise"])
+def test_negative_zero_is_zero(name):
+    """-0.0 is a valid 0 (it used to fail inside NumPy's samplers: ``high - low < 0``, ``scale < 0``);
+    it is stored as +0.0 and the episode is the one of 0.0, bit for bit."""
+    cfg = TaskConfig(**{name: -0.0})
+    assert math.copysign(1.0, getattr(cfg, name)) == 1.0 and cfg == TaskConfig(**{name: 0.0})
+    obs = [ClothDragEnv(**SMALL, observe_velocities=True, **{name: z}).reset(seed=0)[0] for z in (-0.0, 0.0)]
+    np.testing.assert_array_equal(obs[0], obs[1])
+
+
+def test_non_negative_changes_only_negative_zero():
+    """``check.non_negative`` (every ">= 0" argument) turns -0.0 into +0.0 and keeps every other
+    value's bits."""
+    from cloth_env.sim import _validate as check
+
+    for value in (-0.0, np.float64(-0.0), np.float32(-0.0)):
+        got = check.non_negative("a", value)
+        assert got == 0.0 and math.copysign(1.0, got) == 1.0
+    for value in (0.0, 5e-324, 1e-300, 0.02, 3, np.float32(0.1), np.int64(7), 1.7976931348623157e308):
+        got = check.non_negative("a", value)
+        assert type(got) is float and np.float64(got).tobytes() == np.float64(value).tobytes()
+    assert check.non_negative("a", INF, allow_inf=True) == INF and check.non_negative("a", None, none=True) is None
+
+
+# -- ClothDragEnv: every keyword of __init__ (the **kwargs are TaskConfig's fields) -----------------
+BAD_ENV = {
+    "render_mode": [(3, T), (True, T), (["human"], T), ("ascii", V), ("rgb_array_list", V)],
+    "observe_velocities": _flag(),
+    "observe_target": _flag(),
+    "observe_sphere": _flag(none_ok=True),  # None: True with variations, else False
+    "terminate_on_success": _flag(),
+    "horizon": _count(1, 1_000_000, none_ok=True),
+    "observe_time": _flag() + [(True, V, {"horizon": None}, "horizon")],
+    "render_size": [("big", T), (None, T), ((480.0, 360.0), T), ((True, 360), T), ({"w": 480}, T),
+                    ((480,), V), ((480, 360, 3), V), ((8, 360), V), ((480, 5000), V)],
+    "target": [("abc", T), ([["a", "b", "c"]] * 36, T), (np.zeros((36, 3), object), T),
+               (np.zeros((5, 3)), V), (np.zeros(108), V), (np.full((36, 3), NAN), V)],
+    # variations: checked before any variation is generated
+    "variations": [(3, T), (True, T), (["train"], T), ("validation", V)],
+    "num_variations": [Bad("3", T, {"variations": "train"}), Bad(2.0, T, {"variations": "train"}),
+                       Bad(True, T, {"variations": "train"}), Bad(0, V, {"variations": "train"}),
+                       Bad(5, V)],  # without variations
+    "variation_space": [Bad("space", T, {"variations": "train"}), Bad({"sphere_radius": (0.1, 0.2)}, T,
+                                                                      {"variations": "train"})],
+    "observe_material": _flag() + [(True, V)],  # without variations
+    # image observations
+    "obs_mode": [(3, T), (True, T), (["depth"], T), ("pixels", V), ("Depth", V)],
+    "image_size": [("64", T), (None, T), ((64.0, 64.0), T), ((64,), V), ((4, 64), V), ((64, 2000), V)],
+    "camera": [("front", T), (3, T), Bad({"fov": 40}, V), Bad({"fov_y": 0.0}, V, None, "fov_y")],
+    "image_state": [(3, T), (True, T), ("all", V), Bad("extras", V, None, "image_state")],  # positions mode
+    "obs_frame": [(3, T), (None, T), (["sphere"], T), ("cloth", V), ("Sphere", V)],
+    # residual actions on the scripted plan
+    "action_base": [(3, T), (True, T), (["scripted"], T), ("plan", V), ("Scripted", V)],
+    "residual_scale": [("0.05", T), (None, T), (True, T), (NAN, V), (0.0, V), (-0.05, V), (0.6, V)],
+    "residual_after_plan": _flag() + [(True, V)],  # without action_base
+    "residual_deadzone": [("0.1", T), (None, T), (True, T), Bad(NAN, V, {"action_base": "scripted"}),
+                          Bad(-0.1, V, {"action_base": "scripted"}), Bad(0.95, V, {"action_base": "scripted"}),
+                          (0.1, V)],  # without action_base
+}
+# No range: True or False; a VariationSpace (which checks its own fields).
+ENV_FLAGS = {"observe_velocities", "observe_target", "observe_sphere", "terminate_on_success", "variation_space"}
+ENV_CASES = _expand(BAD_ENV)
+
+
+@pytest.mark.parametrize("name,bad", ENV_CASES, ids=_ids(ENV_CASES))
+def test_env_keyword(name, bad):
+    assert_raises_naming(bad.exc, bad.name or name, ClothDragEnv, **{**SMALL, name: bad.value, **(bad.extra or {})})
+
+
+@pytest.mark.parametrize("name,bad", [(n, b) for n, b in TASK_CASES if n not in SMALL][::3])
+def test_env_passes_task_fields_through(name, bad):
+    # Every third TaskConfig case through the env (all of them run on TaskConfig directly above).
+    assert_raises_naming(bad.exc, bad.name or name, ClothDragEnv, **{**SMALL, name: bad.value, **(bad.extra or {})})
+
+
+def test_env_unknown_keyword():
+    assert_raises_naming(V, "bogus", ClothDragEnv, **SMALL, bogus=1)
+
+
+@pytest.mark.filterwarnings("ignore:.*not in the possible render_modes")  # gymnasium's, for 'ascii'
+def test_gym_make_render_mode_wrong_type():
+    """gym.make tests ``render_mode in metadata["render_modes"]`` (then calls ``render_mode.endswith``)
+    before it calls the entry point: that test (a ``check.Choices``) names a wrong type."""
+    import gymnasium as gym
+
+    import cloth_env  # noqa: F401 (registers the ids)
+    for value in (3, 3.0, True, ["human"], b"human"):
+        assert_raises_naming(T, "render_mode", gym.make, "ClothDrag-v0", render_mode=value, **SMALL)
+    assert_raises_naming(V, "render_mode", gym.make, "ClothDrag-v0", render_mode="ascii", **SMALL)
+    assert_raises_naming(T, "render_mode", gym.make_vec, "ClothDrag-v0", 2, vectorization_mode="vector_entry_point",
+                         render_mode=3, **SMALL)
+    # gym.make's own handling of the valid strings is unchanged: "rgb_array_list" collects frames
+    env = gym.make("ClothDrag-v0", render_mode="rgb_array_list", **SMALL)
+    assert isinstance(env, gym.wrappers.RenderCollection) and env.unwrapped.render_mode == "rgb_array"
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = ClothDragEnv(**SMALL)
+    e.reset(seed=0)
+    return e
+
+
+BAD_SEED = [("1", T), (1.5, T), (True, T), ([1], T), (np.float64(2.0), T), (-1, V)]
+BAD_OPTIONS = [  # Bad(options, exc, None, the text the message must contain)
+    Bad("abc", T, None, "options"), Bad([("handle_offset", (0.0, 0.0, 0.0))], T, None, "options"),
+    Bad({"nope": 1}, V, None, "nope"),
+    Bad({"handle_offset": "abc"}, T, None, "handle_offset"), Bad({"handle_offset": None}, T, None, "handle_offset"),
+    Bad({"handle_offset": (0.0, 0.0)}, V, None, "handle_offset"),
+    Bad({"handle_offset": (0.5, 0.0, 0.0)}, V, None, "handle_offset"),
+    Bad({"handle_offset": (NAN, 0.0, 0.0)}, V, None, "handle_offset"),
+    Bad({"velocity_noise": "x"}, T, None, "velocity_noise"),
+    Bad({"velocity_noise": np.zeros((5, 3))}, V, None, "velocity_noise"),
+    Bad({"velocity_noise": np.full((36, 3), INF)}, V, None, "velocity_noise"),
+]
+BAD_ACTIONS = [("abc", T), (None, T), ({"x": 1.0}, T), ([0.1, "a", 0.0], T), ([True, False, True], T),
+               (np.array([0.1, 0.2, 0.3], dtype=object), T), ([[0.0, 0.0], [0.0]], T),
+               (np.zeros(2), V), (np.zeros((1, 3)), V), (0.5, V), ([NAN, 0.0, 0.0], V), ([0.0, INF, 0.0], V)]
+
+
+@pytest.mark.parametrize("value,exc", BAD_SEED)
+def test_env_reset_seed(env, value, exc):
+    assert_raises_naming(exc, "seed", env.reset, seed=value)
+
+
+@pytest.mark.parametrize("bad", BAD_OPTIONS, ids=[repr(b.value)[:30] for b in BAD_OPTIONS])
+def test_env_reset_options(env, bad):
+    assert_raises_naming(bad.exc, bad.name, env.reset, options=bad.value)
+
+
+@pytest.mark.parametrize("value,exc", BAD_ACTIONS, ids=[repr(a)[:30] for a, _ in BAD_ACTIONS])
+def test_env_step_action(env, value, exc):
+    env.reset(seed=0)
+    assert_raises_naming(exc, "action", env.step, value)
+
+
+def test_env_set_state(env):
+    env.reset(seed=0)
+    good = env.get_state()
+    other = ClothDragEnv(rows=7, cols=7, max_force=4.5, target=np.zeros((49, 3))).get_state()
+    cases = [("abc", T, "state"), ({}, V, "state"), ({**good, "cloth": "x"}, T, "state"),
+             ({**good, "cloth": other["cloth"]}, V, "state"),
+             ({**good, "cloth": {**good["cloth"], "x": "abc"}}, T, "x"),
+             ({**good, "steps": "3"}, T, "steps"), ({**good, "steps": -1}, V, "steps"),
+             ({**good, "torn_total": 1.0}, T, "torn_total"), ({**good, "dead": 0}, T, "dead"),
+             ({**good, "gust": (0.0, 0.0)}, V, "gust"), ({**good, "last_obs": np.zeros(3)}, V, "last_obs"),
+             ({**good, "last_metrics": 1.0}, T, "last_metrics"), ({**good, "rng": "x"}, V, "rng"),
+             ({**good, "cloth": {k: a for k, a in good["cloth"].items() if k != "v"}}, V, "'v'"),  # no v
+             ({**good, "cloth": {**good["cloth"], "v": 0.0}}, V, "v must have the shape")]
+    for value, exc, name in cases:
+        assert_raises_naming(exc, name, env.set_state, value)
+    env.set_state(good)  # a rejected state changed nothing; the good one still restores
+
+
+def test_env_accepts_numpy_scalars():
+    e = ClothDragEnv(render_mode=None, observe_velocities=np.bool_(True), observe_sphere=np.bool_(False),
+                     terminate_on_success=np.bool_(False), horizon=np.int64(5), observe_time=np.bool_(True),
+                     render_size=np.array([64, 48], np.int32), target=np.zeros((36, 3), np.float32),
+                     rows=np.int64(6), cols=np.int32(6), max_force=np.float32(4.5), dt=np.float64(0.05))
+    assert e.horizon == 5 and type(e.horizon) is int and e._size == (64, 48)
+    obs, _ = e.reset(seed=np.int64(3), options={"handle_offset": np.array([0.01, 0, 0], np.float32)})
+    ref, _ = ClothDragEnv(**SMALL, observe_velocities=True, horizon=5, observe_time=True,
+                          target=np.zeros((36, 3))).reset(seed=3, options={"handle_offset": (np.float32(0.01), 0, 0)})
+    np.testing.assert_array_equal(obs, ref)
+    for action in (np.float32([0.1, 0.2, 0.0]), [np.float64(0.1), 0.2, 0], (1, 0, -1), np.array([0, 1, 0])):
+        e.step(action)
+    e.set_state(e.get_state())
+
+
+# -- ClothDragVectorEnv ----------------------------------------------------------------------------
+BAD_VEC = {
+    "num_envs": _count(1, 65_536),
+    "max_episode_steps": _count(1, none_ok=True),
+    **BAD_ENV,
+}
+VEC_CASES = _expand(BAD_VEC)
+
+
+@pytest.mark.parametrize("name,bad", VEC_CASES, ids=_ids(VEC_CASES))
+def test_vector_env_keyword(name, bad):
+    kw = {"num_envs": 2, **SMALL, name: bad.value, **(bad.extra or {})}
+    assert_raises_naming(bad.exc, bad.name or name, ClothDragVectorEnv, **kw)
+
+
+@pytest.fixture(scope="module")
+def venv():
+    v = ClothDragVectorEnv(np.int64(2), max_episode_steps=np.int32(5), **SMALL)
+    v.reset(seed=np.int64(0))
+    return v
+
+
+def test_vector_env_reset_and_step(venv):
+    seeds = [b for b in BAD_SEED if b[0] != [1]] + [([1], V), ([1, 2, 3], V), ([1, "a"], T), ([1, -1], V),
+                                                    ((1.5, None), T)]  # a list of num_envs = 2 seeds
+    for value, exc in seeds:
+        assert_raises_naming(exc, "seed", venv.reset, seed=value)
+    options = BAD_OPTIONS + [Bad({"reset_mask": [1, 0]}, T, None, "reset_mask"),
+                             Bad({"reset_mask": "ab"}, T, None, "reset_mask"),
+                             Bad({"reset_mask": np.zeros(2, bool)}, V, None, "reset_mask"),  # no True
+                             Bad({"reset_mask": np.ones(3, bool)}, V, None, "reset_mask")]
+    for bad in options:  # the options apply to every reset sub-env: velocity_noise is (36, 3)
+        assert_raises_naming(bad.exc, bad.name, venv.reset, options=bad.value)
+    venv.reset(seed=[np.int64(4), None], options={"reset_mask": np.array([True, False])})
+    for value, exc in BAD_ACTIONS + [(np.zeros((3, 3)), V), ([[0.0, NAN, 0.0], [0.0, 0.0, 0.0]], V),
+                                     (np.zeros((2, 3), object), T)]:
+        assert_raises_naming(exc, "actions", venv.step, value)
+    venv.step(np.zeros((2, 3), np.float32))
+    venv.step([[np.float64(0.1), 0, 0], (0, 0, 1)])
+    for value, exc in [("0", T), (True, T), (2, V), (-1, V)]:
+        assert_raises_naming(exc, "index", venv.render_env, value)
+
+
+def test_sb3_adapter():
+    sb3_vec = pytest.importorskip("cloth_env.envs.sb3_vec")
+    names = set(inspect.signature(sb3_vec.ClothDragSB3VecEnv.__init__).parameters) - {"self", "kwargs"}
+    assert names == {"num_envs", "render_mode", "venv"}, f"new keyword(s): add cases for {names}"
+    assert_raises_naming(T, "num_envs", sb3_vec.ClothDragSB3VecEnv, "2", **SMALL)
+    assert_raises_naming(V, "num_envs", sb3_vec.ClothDragSB3VecEnv, 0, **SMALL)
+    assert_raises_naming(T, "render_mode", sb3_vec.ClothDragSB3VecEnv, 2, 3, **SMALL)
+    with pytest.raises(ValueError, match="venv"):  # (a TypeError too, once sb3_vec uses ArgumentTypeError)
+        sb3_vec.ClothDragSB3VecEnv(venv="native")
+    assert_raises_naming(T, "rows", sb3_vec.ClothDragSB3VecEnv, 2, rows="6")
+    v = sb3_vec.ClothDragSB3VecEnv(np.int64(2), **SMALL)
+    v.seed(np.int64(1))
+    v.reset()
+    for value, exc in [("abc", T), (np.zeros((2, 3), object), T), (np.zeros((3, 3)), V), (np.full((2, 3), NAN), V)]:
+        v.step_async(value)
+        assert_raises_naming(exc, "actions", v.step_wait)
+    v.seed(-5)
+    assert_raises_naming(V, "seed", v.reset)
+
+
+# -- cloth_env.sim ----------------------------------------------------------------------------------
+def _model():
+    return build_grid_cloth(rows=6, cols=6)
+
+
+BAD_GRID = {
+    "rows": _count(2, 4096),
+    "cols": _count(2, 4096),
+    "width": _positive(),
+    "height": _positive(),
+    "density": [Bad("1", T, {"mass": None}), Bad(True, T, {"mass": None}), Bad(0.0, V, {"mass": None}),
+                Bad(NAN, V, {"mass": None}), Bad(1.0, V)],  # 1.0 together with mass: give one
+    "mass": [("0.1", T), (True, T), (0.0, V), (-0.1, V), (NAN, V), (None, V)],  # None without density
+    "origin": _vec3(),
+    "u_axis": _vec3() + [((0.0, 0.0, 0.0), V)],
+    "v_axis": _vec3() + [((0.0, 0.0, 0.0), V), ((2.0, 0.0, 0.0), V)],  # parallel to u_axis
+    "structural": [((1.0, 0.0), T), ("stiff", T), (None, T)],
+    "shear": [((1.0, 0.0), T), (5.0, T)],
+    "bending": [((1.0, 0.0), T), ("soft", T)],
+    "pinned": [("top_left", T), (None, T), (5, T), ((1.5,), T), ((True,), T), ((99,), V), (("centre",), V)],
+    "handle": [(2.5, T), (True, T), ([3], T), (36, V), (-2, V), ("middle", V), ("top_left", V)],
+}
+BAD_SPRING_FAMILY = {"stiffness": _non_negative(), "damping": _non_negative()}
+BAD_WIND = {"force_density": _vec3(), "gust_std": _non_negative(), "gust_tau": _positive()}
+BAD_TEARING = {"max_force": _positive(none_ok=True, inf_ok=True),
+               "max_strain": _positive(none_ok=True, inf_ok=True) + [Bad(None, V, {"max_force": None})]}
+BAD_SCENE = {
+    "model": [("cloth", T), (None, T), (SpringFamily(1.0), T)],
+    "gravity": _vec3(),
+    "drag": _non_negative(none_ok=True),
+    "wind": [((0.0, 1.0, 0.0), T), ("wind", T), (Tearing(), T)],
+    "tearing": [(2.0, T), ("tear", T), (Wind(), T)],
+    "colliders": [(None, T), (Plane(), T), ("sphere", T), (("sphere",), T), ([Plane(), {"radius": 1}], T)],
+}
+BAD_COLLIDERS = {
+    Plane: {"normal": _vec3() + [((0.0, 0.0, 0.0), V)],
+            "offset": [("0", T), (True, T), (None, T), (NAN, V), (INF, V)],
+            "mu": _non_negative(inf_ok=True)},
+    Sphere: {"center": _vec3(), "radius": _positive(), "mu": _non_negative(inf_ok=True)},
+    Capsule: {"a": _vec3(), "b": _vec3(), "radius": _positive(), "mu": _non_negative(inf_ok=True)},
+    Box: {"center": _vec3(), "half_extents": _vec3() + [((0.0, 1.0, 1.0), V), ((0.1, -0.1, 0.1), V)],
+          "mu": _non_negative(inf_ok=True)},
+}
+BAD_SOLVER = {
+    "scene": [("scene", T), (None, T), (_model(), T)],
+    "dt": _positive() + [(1e12, V)],  # 1e12: more than 10^7 substeps within the stability bound
+    "substeps": _count(1, 10_000_000, none_ok=True) + [(1, V)],  # 1: beyond the stability bound
+    "integrator": _choice("leapfrog"),
+    "batch": _count(1, none_ok=True),
+    "safety": [("0.5", T), (True, T), (None, T), (0.0, V), (1.5, V), (NAN, V)],
+    "bound": _choice("eigen"),
+    "allow_unstable": _flag(),
+    "on_nonfinite": _choice("ignore"),
+    "params": [("params", T), ({"mass_scale": 1.0}, T)],
+    # projective's iteration count; 5: given to the (default) semi-implicit integrator, which has none
+    "iterations": _count(1, 10_000, none_ok=True) + [(5, V)],
+    "chebyshev_rho": [("0.5", T), (True, T), (-0.1, V), (1.0, V), (NAN, V), (0.5, V)],  # 0.5: not projective
+    "dtype": _choice("float16") + [(np.float32, T), ("float32", V, {"integrator": "verlet"}),
+                                   Bad("float32", V, {"scene": "non-grid"})],  # needs the grid path
+    "strain_limit": [("0.1", T), (True, T), (0.0, V), (-0.1, V), (11.0, V), (NAN, V),
+                     (0.1, V, {"integrator": "verlet"}), Bad(0.1, V, {"scene": "non-grid"})],
+    "strain_limit_sweeps": [("3", T), (3.0, T), (True, T), (0, V, {"strain_limit": 0.1}),
+                            (101, V, {"strain_limit": 0.1}), (4, V)],  # 4: without strain_limit
+}
+SOLVER_WITHOUT_RANGE = {"scene", "allow_unstable", "params"}  # params: ClothParams checks its own fields
+BAD_CLOTH_STATE = {  # ClothState(x, v, alive, t) of the 6 × 6 cloth (36 particles)
+    "x": [("abc", T), ([[0.0, 0.0, 0.0]] * 36, T), (np.zeros((36, 3), object), T), (np.zeros((36, 2)), V),
+          (np.zeros(108), V)],
+    "v": [(None, T), (np.zeros((36, 3), bool), T), (np.zeros((35, 3)), V)],
+    "alive": [(1.0, T), (np.zeros((2, 3)), V)],
+    "t": [(0.0, T), (np.zeros(2), V)],
+}
+BAD_CONTROL = {
+    "handle_velocity": [Bad("abc", T), Bad(None, T), Bad([0.0, "a", 0.0], T), Bad((True, 0.0, 0.0), T),
+                        Bad((0.0, 1.0), V), Bad(np.zeros((2, 3)), V), Bad((0.0, NAN, 0.0), V), Bad((INF, 0, 0), V)],
+    "wind": [Bad("abc", T, {"windy": True}), Bad((0.0, 1.0), V, {"windy": True}),
+             Bad((0.0, NAN, 0.0), V, {"windy": True}), Bad((0.0, 1.0, 0.0), V)],  # the scene has no wind
+}
+BAD_STEP = {
+    "state_in": [Bad("state", T), Bad(None, T), Bad("other", V, None, "state")],
+    "state_out": [Bad("state", T), Bad("other", V, None, "state")],
+    "control": [Bad("control", T), Bad({"handle_velocity": (0.0, 0.0, 0.0)}, T), Bad((0.0, 0.0, 0.0), T)],
+    # a single-cloth solver takes no per-cloth steps (batched ones: tests/sim/test_kernels_grid.py)
+    "steps": [Bad(np.ones(1, dtype=np.int64), V), Bad("abc", T), Bad([1.0], T), Bad(2, V)],
+}
+BAD_DIAGNOSTICS = {
+    "model": [("model", T), (None, T), ("other", V, None, "state")],
+    "state": [("state", T), (None, T), ({"x": 0}, T), ("other", V)],
+    "gravity": _vec3(),
+}
+DIAGNOSTICS = [diagnostics.kinetic_energy, diagnostics.gravitational_energy, diagnostics.spring_energy,
+               diagnostics.strain, diagnostics.max_strain, diagnostics.alive_springs, diagnostics.total_energy]
+BAD_MODEL_FIELDS = {  # ClothModel built directly (normally by build_grid_cloth)
+    "rows": _count(1), "cols": _count(1), "width": _positive(), "height": _positive(),
+    "handle": _count(-1, 35), "families": [("structural", T), (("a", 1), T)],
+    # the arrays: a list is not a NumPy array
+    **{n: [([0.0], T)] for n in ("x0", "mass", "inv_mass", "springs", "rest_length", "stiffness", "damping",
+                                 "family", "pinned", "incidence", "incidence_sign")},
+}
+
+
+def _params(fn) -> set[str]:
+    return {p.name for p in inspect.signature(fn).parameters.values()
+            if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL) and p.name != "self"}
+
+
+def _init_fields(cls) -> set[str]:
+    return {f.name for f in dataclasses.fields(cls) if f.init}
+
+
+TABLES = [  # (what, the arguments the API has, the table, arguments that have no range)
+    ("TaskConfig", _init_fields(TaskConfig), BAD_TASK, FIELDS_WITHOUT_RANGE),
+    ("ClothDragEnv.__init__", _params(ClothDragEnv.__init__), BAD_ENV, ENV_FLAGS),
+    ("ClothDragVectorEnv.__init__", _params(ClothDragVectorEnv.__init__), BAD_VEC, ENV_FLAGS),
+    ("ClothDragEnv.reset", _params(ClothDragEnv.reset), {"seed": BAD_SEED, "options": BAD_OPTIONS}, set()),
+    ("ClothDragEnv.step", _params(ClothDragEnv.step), {"action": BAD_ACTIONS}, set()),
+    ("build_grid_cloth", _params(build_grid_cloth), BAD_GRID, {"structural", "shear", "bending"}),
+    ("SpringFamily", _init_fields(SpringFamily), BAD_SPRING_FAMILY, set()),
+    ("Wind", _init_fields(Wind), BAD_WIND, set()),
+    ("Tearing", _init_fields(Tearing), BAD_TEARING, set()),
+    ("Scene", _init_fields(Scene), BAD_SCENE, {"model", "wind", "tearing", "colliders"}),
+    *[(c.__name__, _init_fields(c), t, set()) for c, t in BAD_COLLIDERS.items()],
+    ("Solver.__init__", _params(Solver.__init__), BAD_SOLVER, SOLVER_WITHOUT_RANGE),
+    ("Solver.step", _params(Solver.step), BAD_STEP, {"control"}),
+    ("Control", _init_fields(Control), BAD_CONTROL, set()),
+    ("ClothState", _init_fields(ClothState), BAD_CLOTH_STATE, set()),
+    ("diagnostics", set().union(*map(_params, DIAGNOSTICS)), BAD_DIAGNOSTICS, set()),
+    ("ClothModel", _init_fields(ClothModel), BAD_MODEL_FIELDS,
+     {"x0", "mass", "inv_mass", "springs", "rest_length", "stiffness", "damping", "family", "pinned",
+      "incidence", "incidence_sign", "families"}),
+]
+
+
+@pytest.mark.parametrize("what,names,table,no_range", TABLES, ids=[t[0] for t in TABLES])
+def test_every_argument_has_bad_values(what, names, table, no_range):
+    missing, stale = sorted(names - set(table)), sorted(set(table) - names)
+    assert not missing, f"{what}: add bad values for the new argument(s) {missing} to tests/envs/test_bad_input.py"
+    assert not stale, f"{what}: the table has entries for arguments that no longer exist: {stale}"
+    for name, bad in _expand(table):
+        assert bad.exc in (T, V), (name, bad)
+    for name in names:
+        kinds = {Bad(*b).exc if not isinstance(b, Bad) else b.exc for b in table[name]}
+        assert T in kinds, f"{what}.{name}: no wrong-type case"
+        assert V in kinds or name in no_range, f"{what}.{name}: no out-of-range case"
+
+
+GRID_CASES = _expand(BAD_GRID)
+
+
+@pytest.mark.parametrize("name,bad", GRID_CASES, ids=_ids(GRID_CASES))
+def test_build_grid_cloth(name, bad):
+    kw = {"rows": 6, "cols": 6, name: bad.value, **(bad.extra or {})}
+    assert_raises_naming(bad.exc, bad.name or name, build_grid_cloth, **kw)
+
+
+PARAM_CASES = ([(SpringFamily, n, b) for n, b in _expand(BAD_SPRING_FAMILY)]
+               + [(Wind, n, b) for n, b in _expand(BAD_WIND)] + [(Tearing, n, b) for n, b in _expand(BAD_TEARING)])
+
+
+@pytest.mark.parametrize("cls,name,bad", PARAM_CASES, ids=[f"{c.__name__}.{n}={b.value!r:.20}" for c, n, b in PARAM_CASES])
+def test_parameter_objects(cls, name, bad):
+    kw = {"stiffness": 1.0} if cls is SpringFamily else {}
+    assert_raises_naming(bad.exc, bad.name or name, cls, **{**kw, name: bad.value, **(bad.extra or {})})
+
+
+SCENE_CASES = _expand(BAD_SCENE) + [(f"{c.__name__}.{n}", b) for c, t in BAD_COLLIDERS.items() for n, b in _expand(t)]
+_COLLIDER = {c.__name__: c for c in BAD_COLLIDERS}
+
+
+@pytest.mark.parametrize("name,bad", SCENE_CASES, ids=_ids(SCENE_CASES))
+def test_scene_and_colliders(name, bad):
+    if "." in name:  # a collider field: colliders are checked when the scene packs them
+        kind, field = name.split(".")
+        collider = _COLLIDER[kind](**{field: bad.value})
+        assert_raises_naming(bad.exc, name, Scene, _model(), colliders=[Plane(), collider])
+    else:
+        assert_raises_naming(bad.exc, bad.name or name, Scene, **{"model": _model(), name: bad.value})
+
+
+SOLVER_CASES = _expand(BAD_SOLVER)
+
+
+@pytest.mark.parametrize("name,bad", SOLVER_CASES, ids=_ids(SOLVER_CASES))
+def test_solver(name, bad):
+    extra = dict(bad.extra or {})
+    if extra.get("scene") == "non-grid":  # same springs, other first end: not the grid stencil
+        m = _model()
+        flipped = m.springs[:, ::-1].copy()
+        inc, sign = _ell(m.n_particles, flipped)
+        extra["scene"] = Scene(dataclasses.replace(m, springs=flipped, incidence=inc, incidence_sign=sign))
+    kw = {"scene": Scene(_model()), "dt": 0.05, name: bad.value, **extra}
+    assert_raises_naming(bad.exc, bad.name or name, Solver, **kw)
+
+
+def test_solver_step_control_and_state():
+    sol = Solver(Scene(_model()), dt=0.02)
+    windy = Solver(Scene(_model(), wind=Wind()), dt=0.02)
+    other = ClothState.from_model(build_grid_cloth(rows=5, cols=5))
+    for name, bad in _expand(BAD_STEP):
+        value = other if isinstance(bad.value, str) and bad.value == "other" else bad.value
+        kw = {"state_in": sol.make_state(), name: value}
+        assert_raises_naming(bad.exc, bad.name or name, sol.step, **kw)
+    for name, bad in _expand(BAD_CONTROL):
+        s = windy if bad.extra else sol
+        assert_raises_naming(bad.exc, f"control.{name}", s.step, s.make_state(), control=Control(**{name: bad.value}))
+    st = sol.make_state()
+    st.alive = np.ones(3)
+    assert_raises_naming(V, "state.alive", sol.step, st)
+    # NumPy scalars and float32 arrays are valid controls
+    windy.step(windy.make_state(), control=Control(handle_velocity=np.float32([0.1, 0, 0]),
+                                                   wind=[np.float32(0.1), 0.5, np.float64(0)]))
+
+
+def test_cloth_state_and_from_dict():
+    good = ClothState.from_model(_model())
+    for name, bad in _expand(BAD_CLOTH_STATE):
+        kw = {k: getattr(good, k) for k in ("x", "v", "alive", "t")}
+        kw[name] = bad.value
+        assert_raises_naming(bad.exc, name, ClothState, **kw)
+    assert_raises_naming(T, "state", ClothState.from_dict, "abc")
+    assert_raises_naming(V, "state", ClothState.from_dict, {"x": good.x})
+    assert_raises_naming(T, "x", ClothState.from_dict, {**good.to_dict(), "x": "abc"})
+    no_v = {k: a for k, a in good.to_dict().items() if k != "v"}
+    assert_raises_naming(V, "missing 'v'", ClothState.from_dict, no_v)
+    assert_raises_naming(V, "state dict: v", ClothState.from_dict, {**no_v, "v": 0.0})  # shape ()
+    ClothState.from_dict({**good.to_dict(), "x": good.x.astype(np.float32)})
+
+
+@pytest.mark.parametrize("fn", DIAGNOSTICS, ids=[f.__name__ for f in DIAGNOSTICS])
+def test_diagnostics(fn):
+    model = _model()
+    state = ClothState.from_model(model)
+    other = build_grid_cloth(rows=5, cols=5)
+    other_state = ClothState.from_model(other)
+    good = {"model": model, "state": state}
+    for name, bad in _expand(BAD_DIAGNOSTICS):
+        if name not in _params(fn) or (isinstance(bad.value, str) and bad.value == "other" and "model" not in _params(fn)):
+            continue  # alive_springs(state) has no model to compare with
+        value = bad.value
+        if isinstance(value, str) and value == "other":
+            value = other if name == "model" else other_state
+        args = {k: v for k, v in good.items() if k in _params(fn)}
+        args[name] = value
+        assert_raises_naming(bad.exc, bad.name or name, fn, **args)
+    fn(**{k: v for k, v in good.items() if k in _params(fn)})
+
+
+def test_cloth_model_fields():
+    good = _model()
+    for name, bad in _expand(BAD_MODEL_FIELDS):
+        assert_raises_naming(bad.exc, name, dataclasses.replace, good, **{name: bad.value})
+    assert_raises_naming(T, "family", good.family_mask, 1)
+    assert_raises_naming(V, "family", good.family_mask, "diagonal")
+
+
+def test_sim_accepts_numpy_scalars():
+    model = build_grid_cloth(rows=np.int64(6), cols=np.int32(6), width=np.float32(0.5), height=np.float64(0.5),
+                             mass=np.float32(0.1), origin=np.array([0, 0, 1], np.float32),
+                             structural=SpringFamily(np.float32(100.0), np.float64(0.01)),
+                             pinned=(np.int64(0),), handle=np.int64(5))
+    scene = Scene(model, gravity=np.array([0, 0, -9.81], np.float32), drag=np.float32(0.1),
+                  wind=Wind(np.array([0, 0.5, 0], np.float32), np.float32(0.1), np.float64(0.5)),
+                  tearing=Tearing(max_force=np.float32(3.0), max_strain=np.float64(1.0)),
+                  colliders=[Plane(np.array([0, 0, 1]), np.float32(0.0), np.float32(0.5)),
+                             Sphere(np.array([0.25, 0.2, 0.1]), np.float32(0.1), np.inf),
+                             Capsule(radius=np.float64(0.05)), Box(half_extents=np.float32([0.1, 0.1, 0.1]))])
+    sol = Solver(scene, dt=np.float32(0.05), batch=np.int64(2), safety=np.float64(0.5),
+                 integrator="semi_implicit", allow_unstable=np.bool_(False))
+    state = sol.make_state()
+    sol.step(state, control=Control(handle_velocity=np.zeros((2, 3), np.float32)))
+    for fn in DIAGNOSTICS:
+        fn(state) if fn is diagnostics.alive_springs else fn(model, state)
+    diagnostics.total_energy(model, state, gravity=np.float32([0, 0, -9.81]))
