@@ -112,7 +112,7 @@ def make_policies(env: gym.Env, seed: int = 0) -> list:
            ScriptedPolicy(env, speed=fast, name=f"scripted, too fast ({fast:g} m/s)")]
     if cfg.handle_reach is not None:  # v1: v0's plan pulls the handle 0.64 m from the pin
         out.append(ScriptedPolicy(env, name="scripted, over-reaching (v0 plan, no reach limit)",
-                                  scripted_plan="swing_front", handle_reach=None))
+                                  scripted_plan="swing_front", handle_reach=None, plan_ground_margin=False))
     return out
 
 

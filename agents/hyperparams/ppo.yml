@@ -154,10 +154,15 @@ ClothDrag-v2-benchmark:
     variations: train
     obs_frame: sphere
     action_base: scripted
-    residual_scale: 0.1
+    residual_scale: 0.05
   eval_env_kwargs:
     variations: validation
-  policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  # Small exploration noise and residuals: v1's cloth tears above 15 % strain. Gaussian residuals
+  # of std 0.082 on the plan tore 14 of 32 training episodes at residual_scale 0.1 and 2 of 32 at
+  # 0.05 (the plan alone: 0); at log_std -1.0 most first episodes were destroyed within 2-7 steps.
+  policy_kwargs: "dict(log_std_init=-2.5, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  learning_rate: !!float 1e-4
+  target_kl: 0.03
   n_timesteps: !!float 1e7
   time_limit: 20
   eval_freq: 65536

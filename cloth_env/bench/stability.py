@@ -171,8 +171,13 @@ def case_sphere_ram(integrator, max_speed=2.0):
     free = _free(scene)
     dist = np.linalg.norm(st.x[free] - sphere.center, axis=1).min() if finite else math.nan
     vmax = float(np.abs(st.v[free]).max()) if finite else math.nan
-    ok = finite and dist >= sphere.radius - 1e-9 and st.x[free, 2].min() >= -1e-9 and vmax < 10 * max_speed
-    return ok, f"min distance to sphere {dist:.4f} m (r={sphere.radius}), max speed {vmax:.2f} m/s"
+    # Inside by more than the kernels' rounding: 1 nm in float64; 1 µm in float32, whose contact
+    # projection onto r = 0.12 m rounds to ~1e-8 m (float32 spacing near 0.1 is 7.5e-9 m).
+    tol = 1e-6 if CASE_SOLVER_KW.get("dtype", "float64") == "float32" else 1e-9
+    depth = sphere.radius - dist if finite else math.nan
+    ok = finite and depth <= tol and st.x[free, 2].min() >= -tol and vmax < 10 * max_speed
+    return ok, (f"min distance to sphere {dist:.4f} m (r={sphere.radius}; deepest {max(depth, 0.0):.1e} m inside), "
+                f"max speed {vmax:.2f} m/s")
 
 
 def _connected_to_pins(model, alive):
@@ -298,11 +303,19 @@ def main(argv=None) -> None:
     ap.add_argument("--strain-limit", type=float, default=None,
                     help="the extreme cases with Solver(strain_limit=...); needs --integrators semi_implicit "
                          "and --cases-only")
+    ap.add_argument("--dtype", choices=("float64", "float32"), default="float64",
+                    help="kernel precision of the extreme cases (float32 needs --integrators semi_implicit "
+                         "--cases-only: ClothDrag-v2's default is float32 at the spectral bound, 0.9)")
     add_md_argument(ap)
     args = ap.parse_args(argv)
     if not 0.0 < args.safety <= 1.0:
         ap.error(f"--safety must be in (0, 1], got {args.safety}")
     CASE_SOLVER_KW.update(bound=args.bound, safety=args.safety)
+    if args.dtype != "float64":
+        if args.integrators != ["semi_implicit"] or not args.cases_only:
+            ap.error("--dtype float32 needs --integrators semi_implicit --cases-only (float32 runs on the "
+                     "semi-implicit stencil path only)")
+        CASE_SOLVER_KW.update(dtype=args.dtype)
     if args.strain_limit is not None:
         if args.integrators != ["semi_implicit"] or not args.cases_only:
             ap.error("--strain-limit needs --integrators semi_implicit --cases-only (the limiter is on the "
@@ -357,6 +370,8 @@ def _cases_section(names, bound: str, safety: float) -> list[str]:
                else f"substeps from the {bound} bound at safety {safety}")
     if CASE_SOLVER_KW.get("strain_limit") is not None:
         setting += f", strain limit {CASE_SOLVER_KW['strain_limit']:g}"
+    if CASE_SOLVER_KW.get("dtype", "float64") != "float64":
+        setting += f", {CASE_SOLVER_KW['dtype']} kernels"
     lines = [f"Extreme cases ({setting}; xpbd 40 substeps per 0.05 s):", "",
              "| case | criterion | " + " | ".join(names) + " |", "|---" * (len(names) + 2) + "|"]
     for case, fn in CASES.items():

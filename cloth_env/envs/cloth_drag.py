@@ -2,69 +2,19 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import gymnasium as gym
-from gymnasium import spaces
 
 from ..sim import Control
 from ..sim import _validate as check
 from ..sim.state import ClothState
+from . import _build as build
 from . import task
+from ._build import copy_obs, sphere_inset  # noqa: F401 (re-exported: they lived here)
+from .options import (ACTION_BASES, IMAGE_STATES, OBS_FRAMES, OBS_MODES, EnvOptions,  # noqa: F401
+                      checked_pair, make_camera, split_kwargs)
 from .task import TaskConfig
-from .variations import SPLITS, VariationSpace, draw, load_variations, physics_base
-from .camera import MODES as IMAGE_MODES, Camera, grid_triangles, render_batch, triangle_springs
-
-OBS_MODES = ("positions", *IMAGE_MODES)  # positions, depth, rgb, rgbd
-IMAGE_STATES = ("extras", "positions")
-OBS_FRAMES = ("world", "sphere")  # the frame of the observed particle positions
-ACTION_BASES = ("scripted",)  # action_base: the action is a residual on this controller's
-
-
-def _sphere_frame(obs: np.ndarray, spheres: np.ndarray, n: int, starts=(0,)) -> np.ndarray:
-    """``obs_frame="sphere"``: particle x, y (the ``3n`` entries from each of ``starts``: the
-    positions, and the target drape if observed) measured from the sphere centre's x, y, in
-    place. A sphere moved on the ground then moves the drape it asks for by the same offset in
-    world coordinates but not in these, which is what a policy should generalise over.
-    ``spheres`` (..., 4) matches ``obs`` (..., W) float32."""
-    c = np.asarray(spheres, dtype=np.float32)
-    for s in starts:
-        obs[..., s:s + 3 * n:3] -= c[..., 0:1]
-        obs[..., s + 1:s + 3 * n:3] -= c[..., 1:2]
-    return obs
-
-
-def make_camera(camera, width: int, height: int) -> Camera:
-    """``None`` → ``Camera()`` (the default framing); a ``Camera`` or a dict of its fields; the
-    size is always ``image_size``'s."""
-    if camera is None:
-        return Camera(width=width, height=height)
-    if isinstance(camera, Camera):
-        return camera.resized(width, height)
-    if isinstance(camera, dict):
-        names = {f.name for f in dataclasses.fields(Camera)} - {"width", "height"}
-        bad = sorted(set(camera) - names)
-        if bad:
-            raise ValueError(f"camera must be a dict with keys among {sorted(names)} (the size is "
-                             f"image_size), got keys {bad}")
-        return Camera(**camera, width=width, height=height)
-    raise check.ArgumentTypeError(f"camera must be None, a Camera or a dict of Camera fields, got "
-                                  f"{check.describe(camera)}")
-
-
-def sphere_inset(radius, spacing: float):
-    """How far the *drawn* sphere shrinks so that flat cloth triangles resting on it (their
-    vertices on the surface, their middle inside) do not let it show through: the sagitta of half
-    a cell diagonal, ≈ 2.3 mm for 16 × 16 on r = 0.12 m, under one depth step. Drawing only."""
-    c = spacing / np.sqrt(2.0)
-    r = np.asarray(radius, dtype=np.float64)
-    return r - np.sqrt(np.maximum(r * r - c * c, 0.0))
-
-
-def copy_obs(obs):
-    """A copy of an observation: an array, or a dict of arrays (``image_state``)."""
-    return {k: v.copy() for k, v in obs.items()} if isinstance(obs, dict) else obs.copy()
+from .variations import draw
 
 
 class ClothDragEnv(gym.Env):
@@ -184,19 +134,34 @@ class ClothDragEnv(gym.Env):
     * Truncation: ``max_episode_steps`` = 150 (7.5 s) through the registration's ``TimeLimit``.
 
     ## Arguments
-    ``gym.make("ClothDrag-v0", render_mode=None, **kwargs)``; every field of
-    :class:`~cloth_env.envs.task.TaskConfig` is a keyword (grid ``rows``/``cols``, ``size``,
-    ``mass``, ``pin_height``, spring ``stiffness``/``damping`` per family, ``sphere_center``,
-    ``sphere_radius``, ``friction``, tearing ``max_force``, ``drag``, ``wind``/``gust_std``/
-    ``gust_tau``, ``dt``, ``substeps``, ``integrator``, ``substep_bound``, ``substep_safety``,
-    ``dtype``, ``strain_limit``/``strain_limit_sweeps``, ``max_handle_speed``, workspace, start
-    noise, reward weights), plus ``observe_velocities``,
-    ``observe_target`` (the goal, as in goal-conditioned tasks: each scene's own target drape), ``observe_sphere``,
-    ``terminate_on_success``, ``horizon``, ``observe_time``, ``obs_frame`` (``"world"`` or ``"sphere"``), ``render_size`` (W, H pixels), ``target`` (an (N, 3) array that
-    replaces the scripted target drape), ``action_base`` (None or ``"scripted"``: residual
-    actions, see Action Space), ``residual_scale`` (m, in (0, 0.5], default 0.05) and
-    ``residual_after_plan`` (bool, default False; needs ``action_base``), ``residual_deadzone``
-    (in [0, 0.9], default 0: none; > 0 needs ``action_base``). ``max_force`` is per spring: a coarser grid has longer
+    ``gym.make("ClothDrag-v0", render_mode=None, **kwargs)``. The flat keywords split into two
+    frozen, checked dataclasses (:func:`~cloth_env.envs.options.split_kwargs`; an unknown keyword
+    is a ``ValueError`` that lists the allowed ones), and every value is checked before any
+    variation set is loaded or any cloth simulated:
+
+    * the task, :class:`~cloth_env.envs.task.TaskConfig` (``env.cfg``): grid ``rows``/``cols``,
+      ``size``, ``mass``, ``pin_height``, spring ``stiffness``/``damping`` per family,
+      ``sphere_center``, ``sphere_radius``, ``friction``, tearing ``max_force``, ``drag``,
+      ``wind``/``gust_std``/``gust_tau``, ``dt``, ``substeps``, ``integrator``,
+      ``substep_bound``, ``substep_safety``, ``dtype``, ``strain_limit``/``strain_limit_sweeps``,
+      ``max_handle_speed``, workspace, start noise, the scripted plan, the objective and the
+      reward weights;
+    * the env, :class:`~cloth_env.envs.options.EnvOptions` (``env.options``): the observation
+      (``observe_velocities``, ``observe_target`` (the goal, as in goal-conditioned tasks: each
+      scene's own target drape), ``observe_sphere``, ``observe_material``, ``observe_time``,
+      ``obs_frame`` (``"world"`` or ``"sphere"``), ``obs_mode``, ``image_size``, ``camera``,
+      ``image_state``), the episode end (``terminate_on_success``, ``horizon``), ``target`` (an
+      (N, 3) array that replaces the scripted target drape), the scene variations
+      (``variations``, ``num_variations``, ``variation_space``), residual actions
+      (``action_base``: None or ``"scripted"``, see Action Space; ``residual_scale``: m, in
+      (0, 0.5], default 0.05; ``residual_after_plan``: bool, default False, needs
+      ``action_base``; ``residual_deadzone``: in [0, 0.9], default 0: none, > 0 needs
+      ``action_base``) and ``render_size`` (W, H pixels).
+
+    ``ClothDragEnv.from_config(cfg, options, render_mode)`` takes the two objects, and the
+    native vector env builds from the same pair (``ClothDragVectorEnv.from_config``). Each
+    registered id is a set of these keywords (``cloth_env/_versions.py``). ``max_force`` is per
+    spring: a coarser grid has longer
     springs that carry more force at the same cloth tension, so scale it with the grid spacing
     (e.g. 4.5 N for 6 × 6); the env warns when its start or target drape is already torn.
     Subprocess workers started with ``spawn`` need the id ``"cloth_env:ClothDrag-v0"``.
@@ -278,149 +243,67 @@ class ClothDragEnv(gym.Env):
 
     # check.Choices: gym.make tests render_mode against these before __init__ runs; a wrong type
     # (render_mode=3) gets this package's error there instead of an AttributeError inside gymnasium.
-    metadata = {"render_modes": check.Choices("render_mode", ["human", "rgb_array"]), "render_fps": 20}
+    metadata = {"render_modes": build.RENDER_MODES, "render_fps": 20}
 
-    def __init__(self, render_mode: str | None = None, *, observe_velocities: bool = False,
-                 observe_sphere: bool | None = None, terminate_on_success: bool = False,
-                 horizon: int | None = None, observe_time: bool = False,
-                 render_size: tuple[int, int] = (480, 360), target=None,
-                 variations: str | None = None, num_variations: int | None = None,
-                 variation_space: VariationSpace | None = None, observe_material: bool = False,
-                 obs_mode: str = "positions", image_size: tuple[int, int] = (64, 64), camera=None,
-                 image_state: str | None = None, obs_frame: str = "world", observe_target: bool = False,
-                 action_base: str | None = None, residual_scale: float = 0.05,
-                 residual_after_plan: bool = False, residual_deadzone: float = 0.0, **kwargs) -> None:
-        check.choice("render_mode", render_mode, self.metadata["render_modes"], none=True)
-        self.action_base = check.choice("action_base", action_base, ACTION_BASES, none=True)
-        self.residual_after_plan = check.boolean("residual_after_plan", residual_after_plan)
-        if self.residual_after_plan and self.action_base is None:
-            raise ValueError("residual_after_plan=True needs residual actions: pass action_base='scripted' "
-                             "(allowed: action_base in ['scripted'] with residual_after_plan True or False, "
-                             "or action_base=None with residual_after_plan=False)")
-        self.residual_scale = check.positive("residual_scale", residual_scale)
-        if self.residual_scale > 0.5:
-            raise ValueError(f"residual_scale must be a real number in (0, 0.5] (m, the largest offset of the "
-                             f"handle from the plan's path per axis), got {residual_scale!r}")
-        self.residual_deadzone = check.in_range("residual_deadzone", residual_deadzone, 0.0, 0.9)
-        if self.residual_deadzone > 0.0 and self.action_base is None:
-            raise ValueError(f"residual_deadzone={residual_deadzone!r} needs residual actions: pass "
-                             "action_base='scripted' (allowed: residual_deadzone in [0.0, 0.9] with "
-                             "action_base='scripted', or 0.0 with action_base=None)")
-        self.obs_frame = check.choice("obs_frame", obs_frame, OBS_FRAMES)
-        self.cfg = cfg = TaskConfig.from_kwargs(**kwargs)
+    def __init__(self, render_mode: str | None = None, **kwargs) -> None:
+        build.check_render_mode(render_mode)
+        # Every keyword is checked here, before any variation is loaded or cloth simulated.
+        cfg, options = split_kwargs(kwargs)
+        self._setup(cfg, options, render_mode)
+
+    @classmethod
+    def from_config(cls, cfg: TaskConfig | None = None, options: EnvOptions | None = None,
+                    render_mode: str | None = None) -> "ClothDragEnv":
+        """The env of a :class:`~cloth_env.envs.task.TaskConfig` and an
+        :class:`~cloth_env.envs.options.EnvOptions` (None: their defaults, i.e. ClothDrag-v0's);
+        ``ClothDragEnv(**kwargs)`` is ``from_config(*split_kwargs(kwargs))``."""
+        build.check_render_mode(render_mode)
+        cfg, options = checked_pair(cfg, options)
+        env = cls.__new__(cls)
+        env._setup(cfg, options, render_mode)
+        return env
+
+    def _setup(self, cfg: TaskConfig, options: EnvOptions, render_mode: str | None) -> None:
+        """Build the env of checked ``(cfg, options)`` (the vector env builds from the same
+        functions, :mod:`cloth_env.envs._build`)."""
+        o = self.options = options
+        self.cfg = cfg
         self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / cfg.dt))}
-        self.observe_velocities = check.boolean("observe_velocities", observe_velocities)
-        self.observe_target = check.boolean("observe_target", observe_target)
-        if self.observe_target and cfg.objective == "cover":
-            raise ValueError("observe_target=True needs a target drape: objective='cover' has none "
-                             "(allowed: observe_target=False)")
-        check.choice("variations", variations, tuple(SPLITS), none=True)
-        self.variations = (None if variations is None
-                           else load_variations(cfg, variations, num_variations, variation_space))
-        if variations is None and (num_variations is not None or variation_space is not None):
-            raise ValueError("num_variations and variation_space need variations='train' or 'test', got None")
-        # A variation env observes what varies: the sphere by default, the material on request.
-        self.observe_sphere = check.boolean("observe_sphere", variations is not None
-                                            if observe_sphere is None else observe_sphere)
-        self.observe_material = check.boolean("observe_material", observe_material)
-        if self.observe_material and self.variations is None:
-            raise ValueError("observe_material=True needs variations='train' or 'test', got None")
-        self.terminate_on_success = check.boolean("terminate_on_success", terminate_on_success)
-        self.horizon = check.integer("horizon", horizon, 1, 1_000_000, none=True)
-        self.observe_time = check.boolean("observe_time", observe_time)
-        if self.observe_time and self.horizon is None:
-            raise ValueError("observe_time=True needs a horizon: horizon must be an int >= 1 (episode length "
-                             "in steps, e.g. horizon=150), got None")
-        self._size = check.int_vector("render_size", render_size, 2, 16, 4096,
-                                      "(width, height): 2 ints in [16, 4096] pixels")
-        var = self.variations
-        if var is None:
-            self.scene = task.build_scene(cfg)
-            self.solver = task.make_solver(cfg, self.scene)
-        else:  # one compiled scene; each reset writes its variation's material and colliders
-            self.scene = task.build_scene(physics_base(cfg, var.space))
-            self.solver = task.make_solver(cfg, self.scene, params=var.cloth_params([0]),
-                                           substeps=var.substeps)
+        self.metadata = {**self.metadata, "render_fps": build.render_fps(cfg)}
+        # The options as attributes, as they always were.
+        self.action_base, self.residual_scale = o.action_base, o.residual_scale
+        self.residual_after_plan, self.residual_deadzone = o.residual_after_plan, o.residual_deadzone
+        self.obs_frame, self.obs_mode, self.image_state = o.obs_frame, o.obs_mode, o.image_state
+        self.observe_velocities, self.observe_target = o.observe_velocities, o.observe_target
+        self.observe_sphere, self.observe_material = o.sees_sphere, o.observe_material
+        self.terminate_on_success, self.horizon, self.observe_time = o.terminate_on_success, o.horizon, o.observe_time
+        self._size = o.render_size
+
+        self.variations = var = build.variations(cfg, o)
+        self.scene = build.scene(cfg, var)
+        self.solver = build.solver(cfg, self.scene, var)
         self.model = m = self.scene.model
         self._variation = 0
-        if target is not None and cfg.objective == "cover":
-            raise ValueError("target must be None with objective='cover' (its score needs no target drape)")
-        if var is not None:
-            if target is not None:
-                raise ValueError("target must be None with variations: each variation has its own target drape")
-            self.target = None if cfg.objective == "cover" else var.target[0]
-        elif cfg.objective == "cover":
-            self.target = None
-        elif target is None:
-            self.target = task.reference_drape(cfg)
-        else:
-            self.target = check.array("target", target, (m.n_particles, 3), finite=True,
-                                      expect=f"None or a finite real array of shape ({m.n_particles}, 3)").copy()
-        self._handle_mask = task.handle_springs(m.springs, m.handle)
-        self._free = np.flatnonzero(m.inv_mass > 0)
-        self._directions = task.objective_directions(cfg)
-        self._sphere = np.array([*cfg.sphere_center, cfg.sphere_radius])
-
-        self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
-        n3 = 3 * m.n_particles  # where the blocks of positions start: the particles', the target's
-        self._position_starts = (0, n3 * (1 + self.observe_velocities)) if self.observe_target else (0,)
-        low, high = task.observation_bounds(
-            cfg, self.observe_velocities, self.observe_sphere, self.observe_time,
-            sphere_bounds=None if var is None else var.sphere_bounds(),
-            material_bounds=var.material_bounds() if self.observe_material else None,
-            with_target=self.observe_target)
-        self._obs_low, self._obs_high = low.astype(np.float64), high.astype(np.float64)  # clipped to (world)
-        if self.obs_frame == "sphere":  # the space of x, y − sphere centre (1 mm more for float32 rounding)
-            c_lo, c_hi = (var.sphere_bounds() if var is not None else (np.asarray(cfg.sphere_center),) * 2)
-            low, high = low.copy(), high.copy()
-            for s in self._position_starts:
-                for j in (0, 1):
-                    low[s + j:s + n3:3] -= c_hi[j] + 1e-3
-                    high[s + j:s + n3:3] -= c_lo[j] - 1e-3
-        self.obs_mode = check.choice("obs_mode", obs_mode, OBS_MODES)
-        self.image_state = check.choice("image_state", image_state, IMAGE_STATES, none=True)
-        w, h = check.int_vector("image_size", image_size, 2, 8, 1024,
-                                "(width, height): 2 ints in [8, 1024] pixels")
-        self.camera = make_camera(camera, w, h)
-        self._tri = grid_triangles(m.rows, m.cols)
-        self._tri_springs = triangle_springs(m.springs, self._tri)
-        self._extras = 3 * m.n_particles * (1 + self.observe_velocities + self.observe_target)  # first non-particle entry
-        vector_space = spaces.Box(low, high, dtype=np.float32)
-        if self.obs_mode == "positions":
-            if self.image_state is not None:
-                raise ValueError(f"image_state needs an image obs_mode (one of {list(IMAGE_MODES)}), "
-                                 f"got image_state={image_state!r} with obs_mode='positions'")
-            self.observation_space = vector_space  # unchanged, bit for bit
-        else:
-            image = spaces.Box(0, 255, (h, w, IMAGE_MODES[self.obs_mode]), np.uint8)
-            if self.image_state is None:
-                self.observation_space = image
-            else:
-                lo, hi = ((low, high) if self.image_state == "positions"
-                          else (low[self._extras:], high[self._extras:]))
-                if lo.size == 0:
-                    raise ValueError("image_state='extras' needs something besides the particles: "
-                                     "observe_time, observe_sphere or observe_material (got none)")
-                self.observation_space = spaces.Dict({"image": image,
-                                                      "state": spaces.Box(lo, hi, dtype=np.float32)})
-
-        self._wind = None if cfg.wind is None else np.asarray(cfg.wind, dtype=np.float64)
-        if var is not None and var.space.wind is not None:
-            self._wind = np.asarray(var.wind[0], dtype=np.float64)
-        self.state: ClothState = task.settled_state(cfg) if var is None else self._settled(0)
+        self.target = build.first_target(cfg, o, var)
+        self._handle_mask, self._free, self._directions = build.task_arrays(cfg, m)
+        self._sphere = build.nominal_sphere(cfg)
+        self.action_space = build.action_space()
+        self._observer = build.Observer(cfg, o, m, var)
+        self.observation_space = self._observer.space
+        self.camera, self._extras = self._observer.camera, self._observer.extras
+        self._wind = build.first_wind(cfg, var)
+        self.state: ClothState = build.first_state(cfg, var)
         self._steps = 0
         self._torn_total = 0
         self._gust = np.zeros(3)
         self._dead = False
         # The scripted plan's waypoints per scene, for action_base="scripted" (residual actions).
-        self._plans = None if self.action_base is None else task.scripted_waypoints_of(
-            [cfg] if var is None else [var.config(i) for i in range(len(var))])
+        self._plans = build.plans(cfg, o, var)
         self._plan_index = np.zeros((), dtype=np.int64)
         self._plan_ref = np.array(self.state.x[m.handle], dtype=np.float64)
         self._last_obs = self._observe()
         self._last_metrics = self._metrics(0)
-        self._renderer = None
+        self._renderer = build.Renderer(m, render_mode, self._size, self.metadata["render_fps"])
 
     # -- Gymnasium API ------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -452,11 +335,8 @@ class ClothDragEnv(gym.Env):
         if self._dead:  # stepping past an instability: nothing left to simulate
             return self._unstable()
         if self._plans is not None:
-            if self.residual_after_plan and self._plan_index < self._plans.shape[-2]:
-                a = np.zeros(3)  # the plan alone until its last waypoint
-            a, self._plan_ref, self._plan_index = task.residual_action(
-                a, self.state.x[h], self._plan_ref, self._plan_index, self._plans[self._variation],
-                self.residual_scale, cfg, self.residual_deadzone)
+            a, self._plan_ref, self._plan_index = build.residual(
+                self.options, a, self.state.x[h], self._plan_ref, self._plan_index, self._plans[self._variation], cfg)
         velocity = task.action_to_velocity(a, self.state.x[h], cfg)
         wind = None
         if self._wind is not None:
@@ -479,24 +359,11 @@ class ClothDragEnv(gym.Env):
         return obs, float(metrics["reward"]), terminated, False, self._info(metrics, torn, False)
 
     def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
-        if self._renderer is None:
-            from .render import ClothRenderer
-            self._renderer = ClothRenderer(self.model, self.task_config, mode=self.render_mode,
-                                           size=self._size, fps=self.metadata["render_fps"])
-        return self._renderer.draw(self.state.x, self.state.alive)
+        return self._renderer.draw(self.state.x, self.state.alive, self.task_config)
 
     def close(self):
-        if self._renderer is not None:
+        if hasattr(self, "_renderer"):  # absent when __init__ rejected its arguments
             self._renderer.close()
-            self._renderer = None
-
-    def __getstate__(self) -> dict:
-        d = self.__dict__.copy()
-        d["_renderer"] = None  # pygame surfaces and windows do not pickle; a copy re-creates its own
-        return d
 
     # -- state ----------------------------------------------------------------------------------
     def get_state(self) -> dict:
@@ -588,39 +455,16 @@ class ClothDragEnv(gym.Env):
         self._sphere = np.array([*v.sphere_center[i], v.sphere_radius[i]])
         if v.space.wind is not None:
             self._wind = np.asarray(v.wind[i], dtype=np.float64)
-        if self._renderer is not None:
-            self._renderer.cfg = self.task_config
 
     # -- helpers ----------------------------------------------------------------------------------
     def _observe(self):
-        vec = self._observe_vector()
-        if self.obs_mode == "positions":
-            return vec
-        img = self._images(self.state.x[None], self.state.alive[None], self._sphere[None])[0]
-        return self._pack(vec, img)
-
-    def _images(self, x: np.ndarray, alive: np.ndarray, spheres: np.ndarray) -> np.ndarray:
-        """(B, H, W, C) uint8 images of B cloths in one compiled call (the native vector env
-        renders all its sub-envs through this); torn triangles are holes. ``spheres`` (B, 4)."""
-        visible = alive[:, self._tri_springs].min(-1) > 0.5
-        r = spheres[:, 3]
-        return render_batch(self.camera, x, self._tri, spheres[:, :3],
-                            r - sphere_inset(r, self.model.spacing), self.obs_mode, visible=visible)
-
-    def _pack(self, vec: np.ndarray, img: np.ndarray):
-        if self.image_state is None:
-            return img
-        return {"image": img, "state": vec if self.image_state == "positions" else vec[..., self._extras:]}
+        return self._observer.observe(self.state.x, self.state.v, self.state.alive, self._sphere, self._steps,
+                                      self._variation, self.target)
 
     def _observe_vector(self) -> np.ndarray:
-        obs = task.observation(self.state.x, self.state.v if self.observe_velocities else None,
-                               self._sphere if self.observe_sphere else None,
-                               self._obs_low, self._obs_high,
-                               self._steps / self.horizon if self.observe_time else None,
-                               self.variations.material(self._variation) if self.observe_material else None,
-                               self.target if self.observe_target else None)
-        return obs if self.obs_frame == "world" else _sphere_frame(obs, self._sphere, self.model.n_particles,
-                                                                   self._position_starts)
+        """The state vector the env would observe with ``obs_mode="positions"``."""
+        return self._observer.vector(self.state.x, self.state.v, self._sphere, self._steps, self._variation,
+                                     self.target)
 
     def _unstable(self):
         """Non-finite state: end with the last finite observation and metrics, reward 0."""

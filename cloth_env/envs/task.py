@@ -107,6 +107,7 @@ class TaskConfig:
     scripted_speed: float = 0.25  # m/s of the reference controller
     scripted_plan: str = "swing_front"  # waypoints of the reference controller, see SCRIPTED_PLANS
     handle_reach: float | None = None  # m, the plan keeps the handle this close to the pin; None = no limit
+    plan_ground_margin: bool = False  # the plan keeps the handle >= 3 cm above the ground (v1, v2; v0's plan: no)
     objective: str = "target"  # "target": exp(-distance to the plan's drape); "cover": the cap cover at rest (v2)
     cover_height: float = 0.005  # m, "cover": cloth this close to the sphere's surface lies on it
     cover_scale: float = 0.01  # m, "cover": a cap point's credit falls by e per cover_scale of cloth height above that
@@ -174,6 +175,7 @@ class TaskConfig:
                                                    allow_inf=True, none=True))
         check.choice("scripted_plan", self.scripted_plan, SCRIPTED_PLANS)
         set_("handle_reach", check.positive("handle_reach", self.handle_reach, none=True))
+        set_("plan_ground_margin", check.boolean("plan_ground_margin", self.plan_ground_margin))
         check.choice("objective", self.objective, OBJECTIVES)
         set_("cover_height", check.non_negative("cover_height", self.cover_height))
         set_("cover_scale", check.positive("cover_scale", self.cover_scale))
@@ -215,7 +217,9 @@ def build_scene(cfg: TaskConfig) -> Scene:
     colliders = (Plane((0.0, 0.0, 1.0), 0.0, ground_mu),
                  Sphere(cfg.sphere_center, cfg.sphere_radius, cfg.friction))[:2 if cfg.sphere else 1]
     wind = None if cfg.wind is None else Wind(cfg.wind, cfg.gust_std, cfg.gust_tau)
-    if cfg.max_strain is None:  # v0: a force threshold on top of the core's default strain test
+    # max_strain=None (the field's documented default): the core's default strain test (Tearing's
+    # 1.0) next to the force test, or no tearing without max_force either.
+    if cfg.max_strain is None:
         tearing = None if cfg.max_force is None else Tearing(max_force=cfg.max_force)
     else:
         tearing = Tearing(max_force=cfg.max_force, max_strain=cfg.max_strain)
@@ -286,9 +290,9 @@ def scripted_waypoints(cfg: TaskConfig) -> np.ndarray:
       is never pulled taut.
 
     Every waypoint is then pulled back to ``handle_reach`` of the pin (if set), kept ≥ 3 cm
-    above the ground and clipped to the workspace."""
+    above the ground (if ``plan_ground_margin``: v1 and v2 set it) and clipped to the workspace."""
     first, rest = PLAN_OFFSETS[cfg.scripted_plan]
-    return plan_waypoints(cfg, first, rest, ground_margin=cfg.scripted_plan != "swing_front")
+    return plan_waypoints(cfg, first, rest, ground_margin=cfg.plan_ground_margin)
 
 
 def plan_waypoints(cfg: TaskConfig, first, rest, ground_margin: bool = True) -> np.ndarray:
@@ -303,7 +307,8 @@ def plan_waypoints(cfg: TaskConfig, first, rest, ground_margin: bool = True) -> 
 
 def constrain_waypoints(w: np.ndarray, cfg: TaskConfig, ground_margin: bool = True) -> np.ndarray:
     """Handle waypoints ``w`` (..., K, 3) pulled back to ``handle_reach`` of the pin (if set),
-    kept ≥ 3 cm above the ground (``ground_margin``; v0's plan has none, kept bit for bit) and
+    kept ≥ 3 cm above the ground (``ground_margin``; :func:`scripted_waypoints` passes the
+    configuration's ``plan_ground_margin``, which v0 leaves off, bit for bit) and
     clipped to the workspace: every path the plan or a planner asks for is one the cloth can
     follow without being pulled taut."""
     w = np.array(w, dtype=np.float64)

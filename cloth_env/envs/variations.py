@@ -349,8 +349,14 @@ def settle(base: TaskConfig, space: VariationSpace, cand: dict, substeps: int,
     b = cand["sphere_radius"].shape[0]
     scene = task.build_scene(physics_base(base, space))
     proto = Variations(base, space, "candidates", dict(cand), substeps)
-    solver = task.make_solver(base, scene, batch=b, params=proto.cloth_params(np.arange(b)),
-                              substeps=substeps)
+    # The set's substeps come from the stiffest corner of the space, whose stability bound is below
+    # every scene's (the largest eigenvalue grows with each family's stiffness and with 1/mass), so
+    # no cloth needs its own bound checked here: Gershgorin bookkeeping with allow_unstable skips
+    # 500 dense eigenproblems (≈ 20 s) and changes nothing simulated (the substeps are given).
+    solver = Solver(scene, dt=base.dt, substeps=substeps, integrator=base.integrator, batch=b,
+                    params=proto.cloth_params(np.arange(b)), on_nonfinite="flag", bound="gershgorin",
+                    allow_unstable=True, dtype=base.dtype, strain_limit=base.strain_limit,
+                    strain_limit_sweeps=base.strain_limit_sweeps)
     state = solver.make_state()
     state.x[:, :, 2] += (cand["pin_height"] - base.pin_height)[:, None]  # pin height moves the cloth
     wind = cand["wind"] if scene.wind is not None else None

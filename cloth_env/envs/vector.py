@@ -5,7 +5,8 @@ call runs every substep of every cloth (the kernels' ``prange`` loops run over a
 and particles at once), and the task (reward, termination, info) is evaluated on the whole batch
 by the same array functions of :mod:`cloth_env.envs.task` that the single env uses. Each sub-env
 has its own ``np.random.Generator`` (seed ``s + i``), so for the same seeds and actions a batch
-reproduces ``gymnasium.vector.SyncVectorEnv`` over :class:`ClothDragEnv` (tests/envs/test_vector.py).
+reproduces ``gymnasium.vector.SyncVectorEnv`` over :class:`~cloth_env.envs.cloth_drag.ClothDragEnv`
+(tests/envs/test_vector.py).
 
     envs = gym.make_vec("ClothDrag-v0", num_envs=16, vectorization_mode="vector_entry_point")
 
@@ -35,7 +36,10 @@ from ..sim import Control
 from ..sim import _validate as check
 from ..sim.state import ClothState
 from . import task
-from .cloth_drag import ClothDragEnv, _sphere_frame, copy_obs
+from . import _build as build
+from ._build import copy_obs
+from .options import EnvOptions, checked_pair, split_kwargs
+from .task import TaskConfig
 from .variations import draw
 
 ENV_ID = "ClothDrag-v0"
@@ -54,89 +58,90 @@ def assign_rows(dst, src, rows) -> None:
 
 
 class ClothDragVectorEnv(VectorEnv):
-    """``num_envs`` independent ClothDrag-v0 sub-envs, simulated as one batch.
+    """``num_envs`` independent ClothDrag sub-envs, simulated as one batch.
 
     Args:
         num_envs: number of sub-envs (cloths), >= 1.
         render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (of sub-env 0).
         max_episode_steps: truncation length; ``None`` takes the registration's (150).
-        **kwargs: as :class:`~cloth_env.envs.cloth_drag.ClothDragEnv` (``observe_velocities``,
-            ``observe_sphere``, ``terminate_on_success``, ``horizon``, ``observe_time``,
-            ``render_size``, ``target``, ``variations``, ``num_variations``, ``variation_space``,
-            ``observe_material``, ``observe_target``, ``obs_mode``, ``obs_frame``, ``action_base``, ``residual_scale``, ``residual_after_plan``, ``residual_deadzone`` and every field of :class:`~cloth_env.envs.task.TaskConfig`),
-            the same for every sub-env; with variations each sub-env draws its own scenes.
+        **kwargs: as :class:`~cloth_env.envs.cloth_drag.ClothDragEnv`: every field of
+            :class:`~cloth_env.envs.task.TaskConfig` and of :class:`~cloth_env.envs.options.EnvOptions`
+            (split by :func:`~cloth_env.envs.options.split_kwargs`), the same for every sub-env;
+            with variations each sub-env draws its own scenes.
+
+    Built from the same ``(TaskConfig, EnvOptions)`` by the same functions as the single env
+    (:mod:`cloth_env.envs._build`); :meth:`from_config` takes the two objects.
     """
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, *,
-                 max_episode_steps: int | None = None, observe_velocities: bool = False,
-                 observe_sphere: bool | None = None, terminate_on_success: bool = False,
-                 horizon: int | None = None, observe_time: bool = False,
-                 render_size: tuple[int, int] = (480, 360), target=None,
-                 variations: str | None = None, num_variations: int | None = None,
-                 variation_space=None, observe_material: bool = False, obs_mode: str = "positions",
-                 image_size: tuple[int, int] = (64, 64), camera=None, image_state: str | None = None,
-                 obs_frame: str = "world", observe_target: bool = False, action_base: str | None = None,
-                 residual_scale: float = 0.05, residual_after_plan: bool = False,
-                 residual_deadzone: float = 0.0, **kwargs) -> None:
-        self.num_envs = b = check.integer("num_envs", num_envs, 1, 65_536)
+                 max_episode_steps: int | None = None, **kwargs) -> None:
+        num_envs, max_episode_steps = self._check_batch(num_envs, max_episode_steps)
+        build.check_render_mode(render_mode)
+        # Every keyword is checked here, before any variation is loaded or cloth simulated.
+        cfg, options = split_kwargs(kwargs)
+        self._setup(num_envs, cfg, options, render_mode, max_episode_steps)
+
+    @classmethod
+    def from_config(cls, num_envs: int = 1, cfg: TaskConfig | None = None, options: EnvOptions | None = None,
+                    render_mode: str | None = None, max_episode_steps: int | None = None) -> "ClothDragVectorEnv":
+        """The vector env of a :class:`~cloth_env.envs.task.TaskConfig` and an
+        :class:`~cloth_env.envs.options.EnvOptions` (None: their defaults)."""
+        num_envs, max_episode_steps = cls._check_batch(num_envs, max_episode_steps)
+        build.check_render_mode(render_mode)
+        cfg, options = checked_pair(cfg, options)
+        envs = cls.__new__(cls)
+        envs._setup(num_envs, cfg, options, render_mode, max_episode_steps)
+        return envs
+
+    @staticmethod
+    def _check_batch(num_envs, max_episode_steps) -> tuple[int, int | None]:
+        num_envs = check.integer("num_envs", num_envs, 1, 65_536)
         if max_episode_steps is None:
             spec = registry.get(ENV_ID)
             max_episode_steps = None if spec is None else spec.max_episode_steps
-        self.max_episode_steps = (None if max_episode_steps is None
-                                  else check.integer("max_episode_steps", max_episode_steps, 1))
-        # A single env of the same configuration validates the arguments and supplies the spaces,
-        # the target drape and the renderer (drawing sub-env 0), so both envs share one definition.
-        self._twin = twin = ClothDragEnv(render_mode, observe_velocities=observe_velocities,
-                                         observe_sphere=observe_sphere,
-                                         terminate_on_success=terminate_on_success,
-                                         horizon=horizon, observe_time=observe_time,
-                                         render_size=render_size, target=target, variations=variations,
-                                         num_variations=num_variations, variation_space=variation_space,
-                                         observe_material=observe_material, obs_mode=obs_mode,
-                                         image_size=image_size, camera=camera, image_state=image_state,
-                                         obs_frame=obs_frame, observe_target=observe_target,
-                                         action_base=action_base, residual_scale=residual_scale,
-                                         residual_after_plan=residual_after_plan,
-                                         residual_deadzone=residual_deadzone, **kwargs)
-        self.cfg, self.scene, self.model, self.target = twin.cfg, twin.scene, twin.model, twin.target
+        return num_envs, (None if max_episode_steps is None
+                          else check.integer("max_episode_steps", max_episode_steps, 1))
+
+    def _setup(self, num_envs: int, cfg: TaskConfig, options: EnvOptions, render_mode: str | None,
+               max_episode_steps: int | None) -> None:
+        self.num_envs = b = num_envs
+        self.max_episode_steps = max_episode_steps
+        self.cfg, self.options = cfg, options
+        o = options
         self.render_mode = render_mode
-        self.metadata = {**twin.metadata, "autoreset_mode": AutoresetMode.NEXT_STEP}
-        self.single_observation_space = twin.observation_space
-        self.single_action_space = twin.action_space
+        self.metadata = {"render_modes": build.RENDER_MODES, "render_fps": build.render_fps(cfg),
+                         "autoreset_mode": AutoresetMode.NEXT_STEP}
+        self.horizon = o.horizon
+
+        self.variations = var = build.variations(cfg, o)
+        self.scene = build.scene(cfg, var)
+        self.model = m = self.scene.model
+        # each sub-env its own scene (material, colliders) in the same compiled call
+        self.solver = build.solver(cfg, self.scene, var, batch=b)
+        self.target = build.first_target(cfg, o, var)
+        self._observer = build.Observer(cfg, o, m, var)
+        self.single_observation_space = self._observer.space
+        self.single_action_space = build.action_space()
         self.observation_space = batch_space(self.single_observation_space, b)
         self.action_space = batch_space(self.single_action_space, b)
 
-        self.variations = var = twin.variations
-        if var is None:
-            self.solver = task.make_solver(self.cfg, self.scene, batch=b)
-        else:  # each sub-env its own scene (material, colliders) in the same compiled call
-            self.solver = task.make_solver(self.cfg, self.scene, batch=b,
-                                           params=var.cloth_params(np.zeros(b, np.int64)),
-                                           substeps=var.substeps)
         self._variation = np.zeros(b, dtype=np.int64)
-        self._targets = None if twin.target is None else np.repeat(np.asarray(twin.target)[None], b, 0)
-        self._free = twin._free
-        self._spheres = np.repeat(twin._sphere[None], b, 0)
+        self._targets = None if self.target is None else np.repeat(np.asarray(self.target)[None], b, 0)
+        self._handle_mask, self._free, self._directions = build.task_arrays(cfg, m)
+        self._spheres = np.repeat(build.nominal_sphere(cfg)[None], b, 0)
         self._centers, self._radii = np.zeros((b, 3)), np.zeros(b)  # contiguous copies of _spheres
-        self._metric_fn = task.BatchMetrics(self.cfg, self.model.springs, self.model.rest_length,
-                                            twin._handle_mask, twin._directions)
-        self._winds = None if twin._wind is None else np.repeat(twin._wind[None], b, 0)
-        self._material = twin.observe_material
+        self._metric_fn = task.BatchMetrics(cfg, m.springs, m.rest_length, self._handle_mask, self._directions)
+        wind = build.first_wind(cfg, var)
+        self._winds = None if wind is None else np.repeat(wind[None], b, 0)
         # batch size → solver of the reset motion (only without per-cloth steps: non-grid paths)
         self._reset_solvers: dict[int, Any] = {}
         self._ones = np.ones(b, dtype=np.int64)
-        self._obs_low, self._obs_high = twin._obs_low, twin._obs_high
-        self._handle_mask, self._directions = twin._handle_mask, twin._directions
-        self._observe_sphere = twin.observe_sphere
-        self._velocities = twin.observe_velocities
-        self.horizon, self._time = twin.horizon, twin.observe_time
-        self._plans, self._residual_scale = twin._plans, twin.residual_scale
-        self._after_plan, self._deadzone = twin.residual_after_plan, twin.residual_deadzone
+        self._plans = build.plans(cfg, o, var)
         self._plan_index = np.zeros(b, dtype=np.int64)
         self._plan_ref = np.zeros((b, 3))
 
         self.state = self.solver.make_state()
-        settled = twin.state
+        settled = build.first_state(cfg, var)
         for name in ("x", "v", "alive"):  # broadcast the one settled cloth to every sub-env
             getattr(self.state, name)[...] = getattr(settled, name)
         self._rngs: list[np.random.Generator | None] = [None] * b
@@ -146,6 +151,7 @@ class ClothDragVectorEnv(VectorEnv):
         self._gust = np.zeros((b, 3))
         self._autoreset = np.zeros(b, dtype=bool)
         self._needs_reset = True
+        self._renderer = build.Renderer(m, render_mode, o.render_size, self.metadata["render_fps"])
         self._obs = self._observe()
         self._metrics = self._evaluate(np.zeros(b, dtype=np.int64))
 
@@ -214,11 +220,9 @@ class ClothDragVectorEnv(VectorEnv):
 
         x = self.state.x
         if self._plans is not None:  # (reset rows too: their action is replaced below)
-            if self._after_plan:  # the plan alone until its last waypoint
-                a = np.where((self._plan_index < self._plans.shape[-2])[:, None], 0.0, a)
-            a, self._plan_ref, self._plan_index = task.residual_action(
-                a, x[:, self.model.handle], self._plan_ref, self._plan_index, self._plans[self._variation],
-                self._residual_scale, cfg, self._deadzone)
+            a, self._plan_ref, self._plan_index = build.residual(
+                self.options, a, x[:, self.model.handle], self._plan_ref, self._plan_index,
+                self._plans[self._variation], cfg)
         velocity = task.action_to_velocity(a, x[:, self.model.handle], cfg)
         if rows.size:
             velocity[rows] = task.offset_velocity(offset, cfg)
@@ -259,7 +263,7 @@ class ClothDragVectorEnv(VectorEnv):
         self._metrics, self._obs = metrics, obs
 
         terminated = live & metrics["destroyed"]
-        if self._twin.terminate_on_success:
+        if self.options.terminate_on_success:
             terminated |= live & metrics["is_success"]
         if self.horizon is not None:
             terminated |= live & (self._steps >= self.horizon)
@@ -279,18 +283,14 @@ class ClothDragVectorEnv(VectorEnv):
         return self.render_env(0)
 
     def render_env(self, index: int):
-        """The frame of sub-env ``index`` (drawn by the single env's renderer)."""
+        """The frame of sub-env ``index``, in its own scene (as the single env draws it)."""
         i = check.integer("index", index, 0, self.num_envs - 1)
-        self._twin.state = self.state[i]
-        if self.variations is not None:  # draw sub-env i's own sphere
-            self._twin._variation = int(self._variation[i])
-            if self._twin._renderer is not None:
-                self._twin._renderer.cfg = self._twin.task_config
-        return self._twin.render()
+        scene_cfg = self.cfg if self.variations is None else self.variations.config(int(self._variation[i]))
+        return self._renderer.draw(self.state.x[i], self.state.alive[i], scene_cfg)
 
     def close_extras(self, **kwargs: Any) -> None:
-        if hasattr(self, "_twin"):  # absent when __init__ rejected its arguments
-            self._twin.close()
+        if hasattr(self, "_renderer"):  # absent when __init__ rejected its arguments
+            self._renderer.close()
 
     @property
     def np_random(self) -> tuple[np.random.Generator, ...]:
@@ -420,23 +420,9 @@ class ClothDragVectorEnv(VectorEnv):
         self._plan_ref[rows] = self.state.x[rows, self.model.handle]
 
     def _observe(self):
-        vec = self._observe_vector()
-        twin = self._twin
-        if twin.obs_mode == "positions":
-            return vec
-        st = self.state  # every sub-env in one render call, each with its own sphere
-        return twin._pack(vec, twin._images(st.x, st.alive, self._spheres))
-
-    def _observe_vector(self) -> np.ndarray:
-        st = self.state
-        obs = task.observation(st.x, st.v if self._velocities else None,
-                               self._spheres if self._observe_sphere else None,
-                               self._obs_low, self._obs_high,
-                               self._steps / self.horizon if self._time else None,
-                               self.variations.material(self._variation) if self._material else None,
-                               self._targets if self._twin.observe_target else None)
-        return obs if self._twin.obs_frame == "world" else _sphere_frame(obs, self._spheres, self.model.n_particles,
-                                                                         self._twin._position_starts)
+        st = self.state  # every sub-env in one call (one render call for images), each with its own sphere
+        return self._observer.observe(st.x, st.v, st.alive, self._spheres, self._steps, self._variation,
+                                      self._targets)
 
     def _evaluate(self, torn: np.ndarray, prev_distance: np.ndarray | None = None) -> dict[str, np.ndarray]:
         self._centers[...] = self._spheres[:, :3]

@@ -25,6 +25,7 @@ from __future__ import annotations
 import weakref
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .model import FAMILIES, ClothModel
 
@@ -57,7 +58,13 @@ def _scaled_family_laplacians(model: ClothModel, per_spring: np.ndarray) -> np.n
 
 
 def _largest(a: np.ndarray) -> float:
-    return float(np.linalg.eigvalsh(a)[-1]) if a.size else 0.0
+    # One BLAS thread: for these small dense problems (n ≈ 254) OpenBLAS's threads only wait for
+    # each other, and on a loaded 2-core machine a call took 2.4 s with them against 40 ms without
+    # (measured on 50 ClothDrag-v2 training cloths); the env computes one per new scene.
+    if not a.size:
+        return 0.0
+    with threadpool_limits(1, user_api="blas"):
+        return float(np.linalg.eigvalsh(a)[-1])
 
 
 def spectral_bounds(model: ClothModel, drag: float | None, stiffness_scale: np.ndarray,

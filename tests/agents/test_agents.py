@@ -366,14 +366,20 @@ def test_reward_audit_rescoring_matches_the_env_rewards(cloth_run):
         reward_audit.audit(["--gammas", "0"])
 
 
-def test_no_flag_training_is_the_default_env_entry(tmp_path):
-    """`python -m agents.train_ppo` with no flags: common.TRAIN_ENV_ID (its registered defaults are the
-    task) with its own entry of ppo.yml and no env keywords, on the native batch env."""
+def test_no_flag_training_is_the_benchmark_recipe(tmp_path):
+    """`python -m agents.train_ppo` with no flags: common.TRAIN_RECIPE, which trains ClothDrag-v2 on its
+    training scenes, evaluates on the validation scenes during training and on the test scenes at the
+    end, on the native batch env."""
     exp = train_ppo.make_experiment(["--log-dir", str(tmp_path)])
-    assert exp.env_id == common.TRAIN_ENV_ID and exp.env_kwargs == exp.eval_env_kwargs == {}
-    assert exp.conf == common.DEFAULT_HYPERPARAMS and exp.recipe is None
-    assert exp.hyperparams == common.load_hyperparams(common.TRAIN_ENV_ID)
-    assert exp.args.vec == "native" and exp.run_dir.name.startswith(f"{common.TRAIN_ENV_ID}_s0_")
+    assert exp.env_id == common.TRAIN_ENV_ID == "ClothDrag-v2"
+    assert exp.recipe["name"] == common.TRAIN_RECIPE
+    assert exp.env_kwargs["variations"] == "train" and exp.eval_env_kwargs["variations"] == "validation"
+    assert exp.args.heldout == "test" and exp.args.vec == "native"
+    assert exp.run_dir.name.startswith(f"{common.TRAIN_RECIPE}_s0_")
+    # --env alone still trains that id's own entry, with no env keywords
+    v1 = train_ppo.make_experiment(["--env", "ClothDrag-v1", "--log-dir", str(tmp_path)])
+    assert v1.env_id == "ClothDrag-v1" and v1.env_kwargs == {} and v1.recipe is None
+    assert v1.hyperparams == common.load_hyperparams("ClothDrag-v1") and v1.args.heldout == "none"
 
 
 # The command docs/training.md reports for the recipe that met issue 13's target (runs ppo_v1_resdz_s0-2,

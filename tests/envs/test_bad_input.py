@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from cloth_env.envs.cloth_drag import ClothDragEnv
+from cloth_env.envs.options import EnvOptions, split_kwargs
 from cloth_env.envs.task import TaskConfig
 from cloth_env.envs.vector import ClothDragVectorEnv
 from cloth_env.sim import (Box, Capsule, ClothModel, ClothState, Control, Plane, Scene, Solver, Sphere,
@@ -139,8 +140,15 @@ BAD_TASK = {
     "scripted_speed": _positive(),
     "scripted_plan": _choice("zigzag"),
     "handle_reach": _positive(none_ok=True),
+    "plan_ground_margin": _flag(),
+    "objective": _choice("distance") + [("cover", V, {"reward_mode": "log"})],  # the log modes need a distance
+    "cover_height": _non_negative(),
+    "cover_scale": _positive(),
+    "rest_speed": _positive(),
+    "success_score": [("0.5", T), (True, T), (None, T), (-0.1, V), (1.5, V), (NAN, V)],
+    "cover_cap_deg": [("60", T), (True, T), (None, T), (0.5, V), (91.0, V), (NAN, V)],
 }
-FIELDS_WITHOUT_RANGE = {"sphere"}  # True/False: nothing is out of range
+FIELDS_WITHOUT_RANGE = {"sphere", "plan_ground_margin"}  # True/False: nothing is out of range
 
 # Valid NumPy values (and the Python type stored) of the fields whose default is None; the others
 # get the NumPy version of their default.
@@ -229,7 +237,7 @@ def test_non_negative_changes_only_negative_zero():
     assert check.non_negative("a", INF, allow_inf=True) == INF and check.non_negative("a", None, none=True) is None
 
 
-# -- ClothDragEnv: every keyword of __init__ (the **kwargs are TaskConfig's fields) -----------------
+# -- ClothDragEnv: render_mode and every field of EnvOptions (the other keywords are TaskConfig's) ---
 BAD_ENV = {
     "render_mode": [(3, T), (True, T), (["human"], T), ("ascii", V), ("rgb_array_list", V)],
     "observe_velocities": _flag(),
@@ -243,7 +251,7 @@ BAD_ENV = {
     "target": [("abc", T), ([["a", "b", "c"]] * 36, T), (np.zeros((36, 3), object), T),
                (np.zeros((5, 3)), V), (np.zeros(108), V), (np.full((36, 3), NAN), V)],
     # variations: checked before any variation is generated
-    "variations": [(3, T), (True, T), (["train"], T), ("validation", V)],
+    "variations": [(3, T), (True, T), (["train"], T), ("valid", V), ("Train", V)],
     "num_variations": [Bad("3", T, {"variations": "train"}), Bad(2.0, T, {"variations": "train"}),
                        Bad(True, T, {"variations": "train"}), Bad(0, V, {"variations": "train"}),
                        Bad(5, V)],  # without variations
@@ -272,6 +280,14 @@ ENV_CASES = _expand(BAD_ENV)
 @pytest.mark.parametrize("name,bad", ENV_CASES, ids=_ids(ENV_CASES))
 def test_env_keyword(name, bad):
     assert_raises_naming(bad.exc, bad.name or name, ClothDragEnv, **{**SMALL, name: bad.value, **(bad.extra or {})})
+
+
+@pytest.mark.parametrize("name,bad", [(n, b) for n, b in ENV_CASES if n != "render_mode"],
+                         ids=_ids([(n, b) for n, b in ENV_CASES if n != "render_mode"]))
+def test_split_kwargs_rejects_env_keyword(name, bad):
+    # Every bad env keyword is caught by split_kwargs, which builds nothing (tests/envs/test_options.py
+    # checks that no variation loader or solver runs).
+    assert_raises_naming(bad.exc, bad.name or name, split_kwargs, {**SMALL, name: bad.value, **(bad.extra or {})})
 
 
 @pytest.mark.parametrize("name,bad", [(n, b) for n, b in TASK_CASES if n not in SMALL][::3])
@@ -550,8 +566,9 @@ def _init_fields(cls) -> set[str]:
 
 TABLES = [  # (what, the arguments the API has, the table, arguments that have no range)
     ("TaskConfig", _init_fields(TaskConfig), BAD_TASK, FIELDS_WITHOUT_RANGE),
-    ("ClothDragEnv.__init__", _params(ClothDragEnv.__init__), BAD_ENV, ENV_FLAGS),
-    ("ClothDragVectorEnv.__init__", _params(ClothDragVectorEnv.__init__), BAD_VEC, ENV_FLAGS),
+    ("ClothDragEnv.__init__", _params(ClothDragEnv.__init__) | _init_fields(EnvOptions), BAD_ENV, ENV_FLAGS),
+    ("ClothDragVectorEnv.__init__", _params(ClothDragVectorEnv.__init__) | _init_fields(EnvOptions), BAD_VEC,
+     ENV_FLAGS),
     ("ClothDragEnv.reset", _params(ClothDragEnv.reset), {"seed": BAD_SEED, "options": BAD_OPTIONS}, set()),
     ("ClothDragEnv.step", _params(ClothDragEnv.step), {"action": BAD_ACTIONS}, set()),
     ("build_grid_cloth", _params(build_grid_cloth), BAD_GRID, {"structural", "shear", "bending"}),

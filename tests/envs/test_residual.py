@@ -166,12 +166,10 @@ def test_evaluate_plays_baselines_without_the_residual(tmp_path):
 
 
 def test_evaluate_drops_every_residual_argument_for_the_baselines():
-    import inspect
-
     from agents.evaluate import RESIDUAL_KEYS
-    from cloth_env.envs.cloth_drag import ClothDragEnv
+    from cloth_env.envs.options import OPTION_NAMES
 
-    params = inspect.signature(ClothDragEnv.__init__).parameters
+    params = OPTION_NAMES  # the env's own keywords (the others are TaskConfig's)
     assert {k for k in params if k.startswith("residual_") or k == "action_base"} == set(RESIDUAL_KEYS)
 
 

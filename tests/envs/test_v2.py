@@ -165,5 +165,11 @@ def test_planner_improves_on_the_plan_and_replays_exactly():
     assert out["actions"].shape == (150, 3) and np.abs(out["actions"]).max() <= 1.0
     info = replay(gym.make("ClothDrag-v2"), out["actions"], seed=5)
     assert info["drape_score"] == out["drape_score"]  # deterministic physics: the same episode
+    # the robustness script's open-loop replay in the vector env gives the same episode too
+    from agents.planner import run_batch, sequence_controller
+
+    seq = np.repeat(out["actions"][None], planner.config.population, 0)
+    score, torn, _ = run_batch(planner.venv, 5, None, sequence_controller(seq), planner.horizon)
+    np.testing.assert_array_equal(score, out["drape_score"])
     with pytest.raises(ValueError, match="population"):
         CEMConfig(population=1)

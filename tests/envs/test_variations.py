@@ -201,7 +201,7 @@ def test_variation_env_observes_the_scene_and_resets_to_a_chosen_variation():
     with pytest.raises(ValueError, match="variation"):
         env.reset(options={"variation": N})
     with pytest.raises(ValueError, match="variations"):
-        gym.make("ClothDrag-v1", variations="validation")
+        gym.make("ClothDrag-v1", variations="valid")  # (a typo: "validation" is a split)
     with pytest.raises(ValueError, match="variation"):
         gym.make("ClothDrag-v1").reset(options={"variation": 0})
 
@@ -322,9 +322,8 @@ def test_train_on_train_scenes_evaluate_on_held_out_ones(tmp_path, monkeypatch):
     assert again["gap"] == out["gap"] and "Generalisation gap" in (tmp_path / "e.md").read_text()
     # --env-kwargs with a run replaces the run's own arguments (a policy trained at one physics
     # setting, evaluated at another); the rest of the run's arguments stay
-    import cloth_env.envs.cloth_drag as cd
-    loaded, load = [], cd.load_variations
-    monkeypatch.setattr(cd, "load_variations", lambda cfg, split, *a: loaded.append(split) or load(cfg, split, *a))
+    loaded, load = [], V.load_variations  # (both envs load through the module's function)
+    monkeypatch.setattr(V, "load_variations", lambda cfg, split, *a: loaded.append(split) or load(cfg, split, *a))
     other = evaluate.evaluate([str(run), "--variations", "test", "--episodes", "1", "--baselines",
                                "--env-kwargs", "substep_safety=0.4"])
     assert set(loaded) == {"test"}  # a new setting's train set is not generated to score the test set

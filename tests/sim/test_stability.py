@@ -67,3 +67,15 @@ def test_soak_with_the_strain_limit_counts_nothing_bad():
     t = soak(480, {"strain limit": scene}, seed0=11, log=lambda *a: None)["totals"]
     assert t["steps"] >= 480 and t["episodes"] >= 12
     assert t["bad_obs"] == t["out_of_space"] == t["bad_reward"] == t["diverged"] == 0, t
+
+
+def test_vector_soak_counts_every_step_and_episode_of_v2():
+    """The native vector env's soak (``--num-envs``) on ClothDrag-v2: one policy kind per sub-env,
+    next-step autoresets not counted as steps, nothing non-finite."""
+    from cloth_env.bench.soak import soak_vector
+
+    scene = {"rows": 8, "cols": 8, "max_episode_steps": 12}
+    r = soak_vector(200, {"v2 small": scene}, "ClothDrag-v2", 4, seed0=3, log=lambda *a: None)
+    t = r["totals"]
+    assert 200 <= t["steps"] < 200 + 4 and t["episodes"] >= 4 * 200 // (4 * 12)
+    assert t["bad_obs"] == t["out_of_space"] == t["bad_reward"] == t["diverged"] == 0, t
