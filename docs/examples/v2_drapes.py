@@ -8,8 +8,11 @@ final frame from the front camera, with the cap cover, mean speed and drape scor
 """
 import argparse
 import os
+import sys
+from pathlib import Path
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # agents/ from a checkout
 
 import gymnasium as gym  # noqa: E402
 import matplotlib  # noqa: E402

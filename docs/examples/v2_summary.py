@@ -13,12 +13,16 @@ same scenes and seeds), last. Prints
 2. the Spearman rank correlation of the mean return and the mean final score over the methods
    (random, plan, planner, each PPO seed), and pooled over every episode.
 
-    python docs/examples/v2_summary.py runs/ppo_v2_s0/heldout.json runs/ppo_v2_s1/heldout.json runs/ppo_v2_s2/heldout.json runs/planner_v2_test.npz
+    python docs/examples/v2_summary.py runs/ppo_v2_s0/heldout.json runs/ppo_v2_s1/heldout.json runs/ppo_v2_s2/heldout.json runs/planner_v2_test.npz --md docs/results/v2_summary.md
 """
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+from cloth_env.bench._report import Run  # noqa: E402
 
 
 def spearman(a, b) -> float:
@@ -27,6 +31,11 @@ def spearman(a, b) -> float:
 
 
 def main(argv: list[str]) -> None:
+    md = None
+    if "--md" in argv:
+        i = argv.index("--md")
+        md, argv = argv[i + 1], argv[:i] + argv[i + 2:]
+    run = Run("docs/examples/v2_summary.py").tee()
     if len(argv) < 2:
         raise SystemExit(__doc__)
     files = [json.load(open(a)) for a in argv[:-1]]
@@ -101,6 +110,7 @@ def main(argv: list[str]) -> None:
     print(f"\nSpearman rank correlation of mean return and mean final score over the {len(methods)} methods: "
           f"**{spearman(rets, scores):.3f}**; pooled over all {sum(m[0].size for m in methods.values())} episodes: "
           f"**{pooled:.3f}**.")
+    run.finish(md)
 
 
 if __name__ == "__main__":
