@@ -40,7 +40,8 @@ from agents import common
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--teacher", required=True, help=".npz with `action` (variations, action dim)")
-    p.add_argument("--env", default=common.TRAIN_ENV_ID, help="registered ClothDrag env id")
+    p.add_argument("--env", default="ClothDrag-v1", help="registered ClothDrag env id (default v1: the end-offset "
+                                                        "oracle it clones is v1's)")
     p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KW", help="env keyword arguments key=value")
     p.add_argument("--params", nargs="+", default=None, metavar="KW",
                    help="ppo.yml overrides key=value (policy_kwargs, gamma, normalize: as train_ppo)")

@@ -419,11 +419,16 @@ def test_recipe_entry_is_the_long_command(tmp_path):
     (tmp_path / "same.yml").write_text(text)
     same = train_ppo.make_experiment(["--recipe", RESDZ, "--conf", str(tmp_path / "same.yml"), "--seed", "0", *log])
     assert same.settings() == long.settings()
+    import re
+
+    head, rest = text.split(f"\n{RESDZ}:", 1)
+    end = re.search(r"\n\S", rest).start()  # the recipe's block: up to the next top-level line
+    block, tail = rest[:end], rest[end:]
     for old, new in (("residual_deadzone: 0.1", "residual_deadzone: 0.2"), ("target_kl: 0.03", "target_kl: 0.05"),
                      ("eval_freq: 131072", "eval_freq: 65536")):
-        assert text.count(old) == 1, old
+        assert block.count(old) == 1, old
         conf = tmp_path / "changed.yml"
-        conf.write_text(text.replace(old, new))
+        conf.write_text(f"{head}\n{RESDZ}:{block.replace(old, new)}{tail}")
         changed = train_ppo.make_experiment(["--recipe", RESDZ, "--conf", str(conf), "--seed", "0", *log])
         assert changed.settings() != long.settings(), new
 
