@@ -6,7 +6,7 @@ this module first, so subprocess workers find the id without an explicit import.
 
 from gymnasium.envs.registration import register, registry
 
-__version__ = "0.2.0"
+__version__ = "0.2.1"
 
 from ._versions import V1_KWARGS, V2_KWARGS
 

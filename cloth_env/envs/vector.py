@@ -142,6 +142,7 @@ class ClothDragVectorEnv(VectorEnv):
 
         self.state = self.solver.make_state()
         settled = build.first_state(cfg, var)
+        self._nominal_settled = settled if var is None else None
         for name in ("x", "v", "alive"):  # broadcast the one settled cloth to every sub-env
             getattr(self.state, name)[...] = getattr(settled, name)
         self._rngs: list[np.random.Generator | None] = [None] * b
@@ -340,8 +341,9 @@ class ClothDragVectorEnv(VectorEnv):
             offset[j], noise[j] = task.start_noise(rng, self.cfg, opts)
         return (None if var is None else idx), offset, noise
 
-    def _settled(self, idx: np.ndarray | None) -> ClothState | None:
-        return None if idx is None else self.variations.settled(idx)
+    def _settled(self, idx: np.ndarray | None) -> ClothState:
+        """The settled cloths of scenes ``idx``, or the nominal scene's one (kept: no per-reset lookup)."""
+        return self._nominal_settled if idx is None else self.variations.settled(idx)
 
     def _motion(self, idx: np.ndarray | None, state: ClothState, offset: np.ndarray,
                 steps: int) -> ClothState:

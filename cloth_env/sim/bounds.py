@@ -25,7 +25,7 @@ from __future__ import annotations
 import weakref
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from .model import FAMILIES, ClothModel
 
@@ -57,13 +57,20 @@ def _scaled_family_laplacians(model: ClothModel, per_spring: np.ndarray) -> np.n
     return out * s[None, :, None] * s[None, None, :]
 
 
+_BLAS: list[ThreadpoolController] = []  # made on first use: it scans the loaded libraries once
+
+
 def _largest(a: np.ndarray) -> float:
     # One BLAS thread: for these small dense problems (n ≈ 254) OpenBLAS's threads only wait for
     # each other, and on a loaded 2-core machine a call took 2.4 s with them against 40 ms without
-    # (measured on 50 ClothDrag-v2 training cloths); the env computes one per new scene.
+    # (measured on 50 ClothDrag-v2 training cloths); the env computes one per new scene. One
+    # controller for every call: `threadpool_limits(...)` rescans the process's libraries each
+    # time (≈ 2 ms, a third of a call).
     if not a.size:
         return 0.0
-    with threadpool_limits(1, user_api="blas"):
+    if not _BLAS:
+        _BLAS.append(ThreadpoolController())
+    with _BLAS[0].limit(limits=1, user_api="blas"):
         return float(np.linalg.eigvalsh(a)[-1])
 
 

@@ -267,6 +267,7 @@ class Solver:
             _params.check_colliders(scene, params)
         # Per cloth (params given): bounds of each scaled cloth, h_max the smallest of them.
         self._cloth_omega = self._cloth_h_max = None
+        self._limit_memo: dict[bytes, tuple[float, float]] = {}  # see _limits
         if params is None:
             omega, rate = _bounds.model_bounds(model, scene.drag, bound)
             self.h_max = self.spec.stability(omega, rate)
@@ -453,7 +454,7 @@ class Solver:
         _params.check_colliders(self.scene, p)
         if rows.size == 0:
             return
-        omega, h_max = _cloth_limits(self.model, self.scene.drag, p, self.spec, self.bound)
+        omega, h_max = self._limits(p)
         if self.spec.explicit and not allow_unstable and np.any(self.h > h_max):
             i = int(np.argmin(h_max))
             need = math.ceil(self.dt / h_max[i]) if h_max[i] > 0 else "none (the bound is 0)"
@@ -471,6 +472,27 @@ class Solver:
         self._cloth_omega[rows] = omega
         self._cloth_h_max[rows] = h_max
         self.h_max = float(self._cloth_h_max.min())
+
+    def _limits(self, p: ClothParams) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`_cloth_limits` of ``p``'s cloths, remembered per cloth by its scales (the bounds
+        depend on nothing else of this solver's): a vector env's resets draw the same few hundred
+        scenes again and again, and the spectral bound is an eigenvalue solve per cloth (≈ 7 ms;
+        5 % of a PPO training step's wall time when it ran at every reset)."""
+        keys = [np.concatenate([p.stiffness_scale[i], p.damping_scale[i], p.mass_scale[i:i + 1]]).tobytes()
+                for i in range(p.batch)]
+        row_of: dict[bytes, int] = {}
+        for i, key in enumerate(keys):
+            row_of.setdefault(key, i)
+        rows = [i for key, i in row_of.items() if key not in self._limit_memo]
+        if len(self._limit_memo) + len(rows) > 4096:  # scales drawn afresh every reset: no reuse
+            self._limit_memo.clear()
+        if rows:
+            omega, h = _cloth_limits(self.model, self.scene.drag, p.select(rows), self.spec, self.bound)
+            for r, w, hh in zip(rows, omega, h):
+                self._limit_memo[keys[r]] = (w, hh)
+        omega = np.array([self._limit_memo[key][0] for key in keys])
+        h_max = np.array([self._limit_memo[key][1] for key in keys])
+        return omega, h_max
 
     @property
     def params(self) -> ClothParams | None:

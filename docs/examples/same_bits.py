@@ -1,5 +1,6 @@
 """Are trajectories bit for bit those of another version of the code? For each scene and policy of
-the soak (ClothDrag-v0), the native vector env with autoresets, and v1's scene variations, a digest of every observation, reward and info
+the soak (ClothDrag-v0), the native vector env with autoresets, v1's scene variations and v2 at its
+own defaults (single env, vector env, training variations), a digest of every observation, reward and info
 value over a few hundred steps, here and at git revision REV, side by side.
 
     python docs/examples/same_bits.py --against cadf2a6 --md docs/results/same_bits.md
@@ -30,11 +31,39 @@ def _update(h, *arrays):
         h.update(np.ascontiguousarray(a).tobytes())
 
 
+def _single(env, policy: str, first=()) -> str:
+    """Digest of a single env's episodes (reset seed 7, policy seeded 3; ``first``: arrays hashed first)."""
+    from cloth_env.bench.soak import make_policy
+
+    h = hashlib.sha256()
+    obs, _ = env.reset(seed=7)
+    act = make_policy(policy, env.action_space, np.random.default_rng(3))
+    _update(h, *first, obs)
+    for i in range(STEPS):
+        obs, r, term, trunc, info = env.step(act(i))
+        _update(h, obs, np.float64(r), *(np.asarray(info[k]) for k in sorted(info)))
+        if term or trunc:
+            obs, _ = env.reset()
+            _update(h, obs)
+    return h.hexdigest()[:16]
+
+
+def _vector(envs, n: int, seed: int, action_seed: int, first=()) -> str:
+    """Digest of a native vector env under uniform random actions (autoresets included)."""
+    h = hashlib.sha256()
+    _update(h, *first)
+    obs, _ = envs.reset(seed=seed)
+    rng = np.random.default_rng(action_seed)
+    for _ in range(STEPS):
+        obs, r, term, trunc, info = envs.step(rng.uniform(-1, 1, (n, 3)))
+        _update(h, obs, r, term, trunc, *(np.asarray(info[k]) for k in sorted(info)))
+    return h.hexdigest()[:16]
+
+
 def digests() -> dict:
     import gymnasium as gym
 
     import cloth_env  # noqa: F401
-    from cloth_env.bench.soak import make_policy
 
     warnings.filterwarnings("ignore")
     out = {}
@@ -42,37 +71,21 @@ def digests() -> dict:
         for scene, kw in SCENES.items():
             for policy in ("random", "bang-bang", "yank"):
                 env = gym.make("ClothDrag-v0", **kw, **fast)
-                h = hashlib.sha256()
-                obs, _ = env.reset(seed=7)
-                act = make_policy(policy, env.action_space, np.random.default_rng(3))
-                _update(h, env.unwrapped.target, obs)
-                for i in range(STEPS):
-                    obs, r, term, trunc, info = env.step(act(i))
-                    _update(h, obs, np.float64(r), *(np.asarray(info[k]) for k in sorted(info)))
-                    if term or trunc:
-                        obs, _ = env.reset()
-                        _update(h, obs)
-                out[f"{setting} | {scene} | single env, {policy}"] = h.hexdigest()[:16]
+                out[f"{setting} | {scene} | single env, {policy}"] = _single(env, policy, (env.unwrapped.target,))
         envs = gym.make_vec("ClothDrag-v0", 16, vectorization_mode="vector_entry_point", **fast)
-        h = hashlib.sha256()
-        obs, _ = envs.reset(seed=1)
-        rng = np.random.default_rng(0)
-        for _ in range(STEPS):
-            obs, r, term, trunc, info = envs.step(rng.uniform(-1, 1, (16, 3)))
-            _update(h, obs, r, term, trunc, *(np.asarray(info[k]) for k in sorted(info)))
-        out[f"{setting} | default | native vector env, 16 envs, random (autoresets)"] = h.hexdigest()[:16]
+        out[f"{setting} | default | native vector env, 16 envs, random (autoresets)"] = _vector(envs, 16, 1, 0)
     # ClothDrag-v1 scene variations: per-cloth material and spheres in one batch, targets generated
     # by the batched solver (in a fresh cache directory, so each version makes its own).
     envs = gym.make_vec("ClothDrag-v1", 8, vectorization_mode="vector_entry_point", variations="train",
                         num_variations=8)
-    h = hashlib.sha256()
-    _update(h, envs.unwrapped.variations.target)
-    obs, _ = envs.reset(seed=2)
-    rng = np.random.default_rng(1)
-    for _ in range(STEPS):
-        obs, r, term, trunc, info = envs.step(rng.uniform(-1, 1, (8, 3)))
-        _update(h, obs, r, term, trunc, *(np.asarray(info[k]) for k in sorted(info)))
-    out["defaults | ClothDrag-v1, 8 training variations | native vector env, 8 envs, random"] = h.hexdigest()[:16]
+    out["defaults | ClothDrag-v1, 8 training variations | native vector env, 8 envs, random"] = _vector(
+        envs, 8, 2, 1, (envs.unwrapped.variations.target,))
+    # ClothDrag-v2 at its own defaults (fast physics, cover objective): the single env, the native
+    # vector env with autoresets, and its training variations (only settled, no rollout).
+    out["v2 defaults | ClothDrag-v2 | single env, random"] = _single(gym.make("ClothDrag-v2"), "random")
+    for label, kw, n in (("nominal scene", {}, 16), ("8 training variations", dict(variations="train", num_variations=8), 8)):
+        envs = gym.make_vec("ClothDrag-v2", n, vectorization_mode="vector_entry_point", **kw)
+        out[f"v2 defaults | ClothDrag-v2, {label} | native vector env, {n} envs, random"] = _vector(envs, n, 3, 2)
     return out
 
 

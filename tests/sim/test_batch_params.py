@@ -259,3 +259,30 @@ def test_params_that_do_not_fit_the_solver_raise():
     single = Solver(base, DT, params=ClothParams(stiffness_scale=[[2.0, 2.0, 2.0]]))
     assert single.cloth_h_max.shape == (1,)
     assert math.isclose(single.h_max, Solver(scene(model((2.0, 2.0, 2.0))), DT).h_max, rel_tol=1e-12)
+
+
+def test_set_params_remembers_each_cloths_bounds(monkeypatch):
+    """A scene drawn again does not recompute its stability bound (an eigenvalue solve with the
+    spectral bound), and the remembered bound is the one a fresh computation gives."""
+    from cloth_env.sim import solver as solver_module
+
+    calls = []
+    real = solver_module._cloth_limits
+
+    def counting(model_, drag, p, spec, bound="gershgorin"):
+        calls.append(p.batch)
+        return real(model_, drag, p, spec, bound)
+
+    sol = Solver(scene(model()), 0.05, batch=3, bound="spectral")
+    monkeypatch.setattr(solver_module, "_cloth_limits", counting)
+    soft = ClothParams(stiffness_scale=[0.5, 0.5, 0.5])
+    stiff = ClothParams(stiffness_scale=[[2.0, 1.0, 1.0], [0.5, 0.5, 0.5]])
+    sol.set_params([0, 1], ClothParams(stiffness_scale=[[0.5, 0.5, 0.5], [0.5, 0.5, 0.5]]))
+    assert calls == [1]  # two cloths, one set of scales
+    sol.set_params([2], soft)
+    sol.set_params([0, 2], stiff)
+    assert calls == [1, 1]  # only the new scales (2, 1, 1)
+    fresh = Solver(scene(model()), 0.05, batch=3, bound="spectral", substeps=sol.substeps)
+    fresh.set_params([0, 1, 2], ClothParams(stiffness_scale=[[2.0, 1.0, 1.0], [0.5, 0.5, 0.5], [0.5, 0.5, 0.5]]))
+    np.testing.assert_array_equal(sol._cloth_h_max, fresh._cloth_h_max)
+    assert sol.h_max == fresh.h_max

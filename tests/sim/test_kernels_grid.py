@@ -188,7 +188,7 @@ def test_per_cloth_steps_equal_repeated_steps_bit_for_bit(dtype):
         numba.set_num_threads(before_threads)
 
 
-def test_balance_deals_every_cloth_once_and_evens_the_load():
+def test_balance_splits_cloths_into_contiguous_runs_of_even_load():
     from cloth_env.sim._kernels.grid import balance
 
     rng = np.random.default_rng(0)
@@ -199,10 +199,9 @@ def test_balance_deals_every_cloth_once_and_evens_the_load():
         balance(counts, g, order, groups)
         assert groups[0] == 0 and groups[-1] == n and np.all(np.diff(groups) >= 0)
         assert sorted(order.tolist()) == list(range(n))
-        loads = [int(counts[order[groups[q]:groups[q + 1]]].sum()) for q in range(g)]
-        assert max(loads) - min(loads) <= counts.max()  # greedy, longest first: within one cloth
-        for q in range(g):
-            assert np.all(np.diff(order[groups[q]:groups[q + 1]]) > 0)
+        loads = np.array([int(counts[order[groups[q]:groups[q + 1]]].sum()) for q in range(g)])
+        assert np.all(np.abs(loads - counts.sum() / g) <= counts.max())  # within one cloth of the mean
+        np.testing.assert_array_equal(order, np.arange(n))  # contiguous runs, in index order
 
 
 def test_kernel_counts_tears_and_flags_non_finite_cloths():

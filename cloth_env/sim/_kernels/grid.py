@@ -20,7 +20,8 @@ The passes are serial ``njit_noalias`` functions (vectorised without a ``prange`
 substep). All substeps of a control step run in one compiled call; a batch of cloths is split
 into groups (one per thread), each group runs all its substeps without synchronisation. Cloths
 may run different numbers of substeps in one call (a resetting sub-env's whole start motion
-next to the others' one step); :func:`balance` then deals them to the threads by work.
+next to the others' one step); :func:`balance` then splits them into contiguous runs of equal
+work, one per thread.
 """
 
 from __future__ import annotations
@@ -379,29 +380,29 @@ def run_semi_implicit_grid_batch(order, groups, counts, h, x, v, alive, block, f
 
 @njit
 def balance(counts, n_groups, order, groups):
-    """Deal cloths to ``n_groups`` groups of near-equal work (``counts``: substeps per cloth),
-    longest first to the least-loaded group (LPT); writes ``order`` (cloths, group by group)
-    and ``groups`` (each group's start in ``order``, then the batch size)."""
+    """Split cloths into ``n_groups`` contiguous runs of near-equal work (``counts``: substeps
+    per cloth): boundary ``q`` goes where the running sum of ``counts`` comes closest to ``q``
+    times the mean load, so each group's load is within one cloth's count of the mean. Writes
+    ``order`` (the cloths in index order) and ``groups`` (each group's start, then the batch size).
+
+    Contiguous runs keep each thread on neighbouring blocks of the buffers: dealing cloths in turn
+    (longest first to the least-loaded group) balanced as well but interleaved the threads' cloths,
+    which cost 21 % of a 256-cloth step with equal counts (and 4 % at 16)."""
     n = counts.shape[0]
-    by_length = np.argsort(-counts, kind="mergesort")
-    load = np.zeros(n_groups, dtype=np.int64)
-    member = np.empty(n, dtype=np.int64)
-    size = np.zeros(n_groups, dtype=np.int64)
-    for j in range(n):
-        best = 0
-        for q in range(1, n_groups):
-            if load[q] < load[best]:
-                best = q
-        member[by_length[j]] = best
-        load[best] += counts[by_length[j]]
-        size[best] += 1
+    total = 0
+    for b in range(n):
+        order[b] = b
+        total += counts[b]
     groups[0] = 0
-    for q in range(n_groups):
-        groups[q + 1] = groups[q] + size[q]
-    fill = groups[:n_groups].copy()
-    for b in range(n):  # ascending cloth index within a group
-        order[fill[member[b]]] = b
-        fill[member[b]] += 1
+    done = 0  # cloths in groups before q
+    acc = 0  # their substeps
+    for q in range(1, n_groups):
+        goal = total * q / n_groups
+        while done < n and abs(acc + counts[done] - goal) <= abs(acc - goal):
+            acc += counts[done]
+            done += 1
+        groups[q] = done
+    groups[n_groups] = n
 
 
 class GridLayout:
@@ -493,7 +494,7 @@ class GridLayout:
             max_force, max_strain, steps=None, stretch=None, sweeps=0) -> tuple[np.ndarray, np.ndarray]:
         """Advance ``x, v`` (``(batch·n, 3)``) and ``alive`` (``(batch·n_springs,)``) in place by
         ``n_sub`` substeps, or by ``steps[b] * n_sub`` for cloth ``b`` (``steps``: int64 (batch,),
-        e.g. 0 for cloths that must not move); uneven work is dealt to the threads by
+        e.g. 0 for cloths that must not move); uneven work is split between the threads by
         :func:`balance`. ``stretch`` (1 + strain limit, buffer precision, or None) and ``sweeps``:
         the strain limiter.
         Returns (springs torn per cloth, whether each cloth stayed finite)."""
