@@ -15,6 +15,7 @@ nav:
   - Performance: performance.md
   - Training and results: training.md
   - Training notes: training-notes.md
+  - Planner dataset (Minari): dataset.md
   - Scaling out on Ray: ray.md
   - Notebooks:
       - Integrators study: notebooks/integrators.ipynb

@@ -1,4 +1,4 @@
-"""Baseline policies for ClothDrag-v0 and the command that measures them.
+"""Baseline policies for ClothDrag and the command that measures them.
 
 * ``RandomPolicy``: uniform actions in [-1, 1]³ (a seeded ``action_space.sample()``).
 * ``ScriptedPolicy``: the waypoint controller that defines the target drape (lift the handle,
@@ -21,8 +21,9 @@ import time
 import gymnasium as gym
 import numpy as np
 
+from agents import common
 import cloth_env  # noqa: F401  (registers ClothDrag-v0)
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 from cloth_env.envs import task
 
 
@@ -64,9 +65,13 @@ class ScriptedPolicy:
         self.waypoints = task.scripted_waypoints(self.cfg)
         self.index = np.zeros((), dtype=np.int64)
 
+    def same_plan(self, other: "ScriptedPolicy") -> bool:
+        """Whether ``other`` follows the same waypoints at the same speed (in the current scene)."""
+        return self.speed == other.speed and np.array_equal(self.waypoints, other.waypoints)
+
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         if getattr(self.env, "obs_mode", "positions") != "positions":  # image observations: the
-            obs = self.env._observe_vector()  # controller reads the positions vector it would observe
+            obs = self.env.observe_vector()  # controller reads the positions vector it would observe
         h = np.array(obs[3 * self.handle:3 * self.handle + 3], dtype=np.float64)
         if getattr(self.env, "obs_frame", "world") == "sphere":  # x, y observed from the sphere centre
             h[:2] += self.cfg.sphere_center[:2]
@@ -108,11 +113,15 @@ def constant_sweep(env: gym.Env, magnitudes=(0.125, 1.0), seed: int = 1000) -> t
 def make_policies(env: gym.Env, seed: int = 0) -> list:
     cfg = env.unwrapped.cfg
     fast = cfg.max_handle_speed
-    out = [RandomPolicy(env, seed), ScriptedPolicy(env),
+    scripted = ScriptedPolicy(env)
+    out = [RandomPolicy(env, seed), scripted,
            ScriptedPolicy(env, speed=fast, name=f"scripted, too fast ({fast:g} m/s)")]
-    if cfg.handle_reach is not None:  # v1: v0's plan pulls the handle 0.64 m from the pin
-        out.append(ScriptedPolicy(env, name="scripted, over-reaching (v0 plan, no reach limit)",
-                                  scripted_plan="swing_front", handle_reach=None, plan_ground_margin=False))
+    # v0's plan, which pulls the handle 0.64 m from the pin: a baseline of its own where the env's
+    # plan is another one (a plan within a reach limit).
+    over = ScriptedPolicy(env, name="scripted, over-reaching (v0 plan, no reach limit)",
+                          scripted_plan="swing_front", handle_reach=None, plan_ground_margin=False)
+    if not over.same_plan(scripted):
+        out.append(over)
     return out
 
 
@@ -181,16 +190,17 @@ def bench(repeats: int = 5, steps: int = 100) -> str:
         u.reset(seed=rep)
         for key, fn in (("env.step", lambda: u.step(zero)),
                         ("solver.step", lambda: u.solver.step(u.state, control=Control(np.zeros(3)))),
-                        ("task metrics + obs", lambda: (u._metrics(0), u._observe()))):
+                        ("task metrics + obs", lambda: (u.metrics(), u.observe()))):
             t = time.perf_counter()
             for _ in range(steps):
                 fn()
             split[key].append((time.perf_counter() - t) / steps * 1e3)
     env.close()
     parts = ", ".join(f"{k} {np.median(v):.2f} ms" for k, v in split.items())
+    width, height = u.options.render_size
     return (f"one env: {np.median(rates):.0f} env-steps/s (median of {repeats}×{steps} random steps; "
             f"{u.solver.substeps} substeps per step, {m.n_springs} springs), "
-            f"rgb_array {u._size[0]}×{u._size[1]}: {np.median(frames):.2f} ms/frame (median of {repeats}×20); "
+            f"rgb_array {width}×{height}: {np.median(frames):.2f} ms/frame (median of {repeats}×20); "
             f"per zero-action step (median of {repeats}×{steps}): {parts}")
 
 
@@ -220,7 +230,7 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--episodes", type=int, default=20,
                    help="episodes per policy (with --variations: variation i in episode i)")
-    p.add_argument("--env-id", default="ClothDrag-v1", help="ClothDrag-v1 (benchmark) or ClothDrag-v0")
+    p.add_argument("--env-id", default=common.DEFAULT_ENV_ID, help="registered ClothDrag id")
     p.add_argument("--variations", choices=["train", "validation", "test"], default=None,
                    help="evaluate on the scene variations of this split")
     p.add_argument("--bench", action="store_true", help="measure env-steps/s and ms/frame instead")

@@ -26,14 +26,15 @@ import numpy as np
 import yaml
 
 import cloth_env  # noqa: F401  (registers ClothDrag-v0, also inside spawned vec-env workers)
+from cloth_env._versions import NEWEST_ID
 
 AGENTS_DIR = Path(__file__).resolve().parent
 HYPERPARAMS_DIR = AGENTS_DIR / "hyperparams"
 DEFAULT_HYPERPARAMS = HYPERPARAMS_DIR / "ppo.yml"
-DEFAULT_ENV_ID = "ClothDrag-v0"
-# What `python -m agents.train_ppo` (and agents.bc_init) trains with no --env: the benchmark id,
-# with its entry of ppo.yml. The one place that names it; the other scripts keep DEFAULT_ENV_ID.
-TRAIN_ENV_ID = "ClothDrag-v2"
+# Every script's default --env: the newest benchmark id (named once, in cloth_env/_versions.py).
+DEFAULT_ENV_ID = NEWEST_ID
+# What `python -m agents.train_ppo` trains with no --env, with its entry of ppo.yml: the same id.
+TRAIN_ENV_ID = DEFAULT_ENV_ID
 # What it trains with no --env and no --recipe: v2's benchmark recipe (its training scenes, the
 # held-out table at the end).
 TRAIN_RECIPE = "ClothDrag-v2-benchmark"
@@ -58,7 +59,7 @@ _SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
 # (``env``; an entry keyed by an env id needs none), its env keywords, the evaluation envs' overrides,
 # and defaults of train_ppo's flags of the same names (a flag given on the command line wins).
 RECIPE_FLAG_KEYS = ("eval_train", "eval_freq", "eval_episodes", "save_freq", "time_limit", "update_threads",
-                    "schedule_progress", "vec", "heldout")
+                    "schedule_progress", "vec", "heldout", "teacher", "teacher_copies", "teacher_noise", "bc_epochs", "bc_weight", "bc_decay")
 RECIPE_KEYS = ("env", "env_kwargs", "eval_env_kwargs", *RECIPE_FLAG_KEYS)
 
 

@@ -11,7 +11,7 @@ Examples::
     python -m agents.evaluate runs/ppo_n0 runs/ppo_n1 runs/ppo_n2 --episodes 20 --markdown docs/ppo_results.md
     python -m agents.evaluate --from-json docs/ppo_results.json --md docs/results/ppo_results.md  # stored → table
 
-``--markdown``/``--md`` files start with the command line, date and machine (``cloth_env.bench._report``).
+``--markdown``/``--md`` files start with the command line, date and machine (``cloth_env.bench.report``).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents import common
-from cloth_env.bench._report import Run
+from cloth_env.bench.report import Run
 
 Policy = Callable[[np.ndarray], np.ndarray]
 METRICS = ("return", "drape_score", "is_success", "torn")

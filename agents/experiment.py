@@ -31,6 +31,7 @@ import json
 import os
 import pickle
 import platform
+import shutil
 import sys
 import time
 import warnings
@@ -50,11 +51,14 @@ from agents import common
 # The others stay None: eval_freq and save_freq then follow the step budget (1/20 and 1/10 of it),
 # time_limit and update_threads are off.
 FLAG_DEFAULTS = {"eval_train": False, "eval_episodes": 10, "schedule_progress": "steps", "vec": "auto",
-                 "heldout": "none"}
+                 "heldout": "none", "teacher_copies": 0, "teacher_noise": 0.0, "bc_epochs": 60, "bc_weight": 0.0,
+                 "bc_decay": 0.98}
 SCHEDULE_PROGRESS = ("steps", "budget")
 # What a resumed recipe run takes from its recipe again: its evaluation envs and cadences (the curves
 # it continues) and its threads. The budget (time_limit, schedule_progress) is the resuming command's.
-RESUMED_RECIPE_KEYS = ("eval_env_kwargs", "eval_train", "eval_freq", "save_freq", "update_threads", "vec")
+CLONE_DIR = "clone"  # a teacher run's behaviour clone (before PPO), a run directory of its own
+RESUMED_RECIPE_KEYS = ("eval_env_kwargs", "eval_train", "eval_freq", "save_freq", "update_threads", "vec",
+                       "teacher", "teacher_copies", "teacher_noise", "bc_weight", "bc_decay")
 
 
 # -- callbacks and the PPO subclass ------------------------------------------------------------------
@@ -196,6 +200,15 @@ def _check_flag(name: str, key: str, value: Any) -> None:
         _check_int(name, value, 0)
     elif key in ("eval_episodes", "update_threads"):
         _check_int(name, value, 1)
+    elif key in ("bc_epochs", "teacher_copies"):
+        _check_int(name, value, 0)
+    elif key in ("bc_weight", "bc_decay", "teacher_noise"):
+        hi = {"bc_decay": 1.0, "teacher_noise": 0.5}.get(key, 1e6)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= hi:
+            raise ValueError(f"{name} must be a real number in [0, {hi:g}], got {value!r}")
+    elif key == "teacher":
+        if not (isinstance(value, str) or (isinstance(value, list) and all(isinstance(v, str) for v in value))):
+            raise ValueError(f"{name} must be a planner .npz path or glob, or a list of them, got {value!r}")
     elif key == "time_limit":
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
             raise ValueError(f"{name} must be > 0 minutes, got {value!r}")
@@ -329,6 +342,10 @@ class Experiment:
                 _check_flag(f"{where}: {key}", key, run_settings[key])
                 if getattr(a, key) is None:
                     setattr(a, key, run_settings[key])
+        if a.resume:  # a teacher given on the command line stays the resumed run's
+            for key in ("teacher", "teacher_copies", "teacher_noise", "bc_weight", "bc_decay"):
+                if getattr(a, key) is None:
+                    setattr(a, key, self.previous_args.get("flags", {}).get(key))
         for key, value in FLAG_DEFAULTS.items():
             if getattr(a, key) is None:
                 setattr(a, key, value)
@@ -356,6 +373,19 @@ class Experiment:
             a.vec = self.previous_args.get("vec", "auto")
         a.vec = common.resolve_vec(self.env_id, a.vec)
         a.env, a.conf = self.env_id, str(self.conf)
+        self.teacher_files = None
+        if a.teacher:
+            if a.init_from:
+                raise ValueError("--teacher and --init-from exclude each other (the teacher makes the start policy)")
+            if self.env_kwargs.get("action_base") != "scripted" or self.env_kwargs.get("variations") != "train":
+                raise ValueError("--teacher needs residual actions on the training scenes: env kwargs "
+                                 f"action_base='scripted' and variations='train' (got {self.env_kwargs})")
+            from agents import teacher
+
+            self.teacher_files = teacher.expand(a.teacher)
+            teacher.load_planner(self.teacher_files)  # checked now, before any simulation
+        elif a.bc_weight:
+            raise ValueError(f"--bc-weight {a.bc_weight} needs --teacher (the planner's episodes)")
         self.eval_freq = a.eval_freq if a.eval_freq is not None else max(self.total // 20, 1)
         self.save_freq = a.save_freq if a.save_freq is not None else max(self.total // 10, 1)
 
@@ -465,6 +495,11 @@ class Experiment:
             callbacks.append(CheckpointCallback(save_freq=max(self.save_freq // self.n_envs, 1),
                                                 save_path=str(run / "checkpoints"), save_vecnormalize=True,
                                                 verbose=a.verbose))
+        if self.teacher_files and a.bc_weight > 0:
+            from agents import teacher
+
+            callbacks.append(teacher.BCTerm(self.teacher_data["obs"], self.teacher_data["action"], a.bc_weight,
+                                            a.bc_decay, seed=a.seed))
         self.limit = None
         if a.time_limit is not None:
             self.limit = WallTimeLimit(a.time_limit)
@@ -486,8 +521,55 @@ class Experiment:
                 self.train_eval_env = self.create_envs(1, eval_env=True, env_kwargs=self.env_kwargs)
                 self.train_eval_env.seed(a.seed + 20_000)
         self.model, self.remaining = self.create_model()
+        self.teacher_stats = self._clone_teacher() if self.teacher_files else None
         self._save_config()
+        if (self.run_dir / CLONE_DIR / common.MODEL_FILE).is_file() and self.resume_model is None:
+            shutil.copy(self.run_dir / common.ARGS_FILE, self.run_dir / CLONE_DIR / common.ARGS_FILE)
         self.callbacks = self.create_callbacks()
+
+    def _clone_teacher(self) -> dict[str, Any]:
+        """The planner's episodes as residual targets (:mod:`agents.teacher`); a new run starts from
+        their clone (mean action and value fitted, VecNormalize's statistics set from the teacher's
+        steps); a resumed one only rebuilds the BC term's data. Returns what it cost."""
+        from agents import bc_init, teacher
+
+        a, model = self.args, self.model
+        data = teacher.load_planner(self.teacher_files)
+        t0 = time.perf_counter()
+        rec = teacher.planner_residuals(self.env_id, self.env_kwargs, data, n_envs=64, progress=not a.no_progress_bar,
+                                        copies=a.teacher_copies, noise=a.teacher_noise, seed=a.seed)
+        stats = {"files": self.teacher_files, "episodes": int(data["seeds"].size), "steps": int(rec["obs"].shape[0]),
+                 "copies": a.teacher_copies, "noise_m": a.teacher_noise,
+                 "scenes": np.unique(data["variations"]).tolist(),
+                 "planner_score": round(float(data["drape_score"].mean()), 4),
+                 "replayed_score": round(float(rec["score"].mean()), 4),
+                 "clipped_steps": int(rec["clipped"].sum()),
+                 "planner_env_steps": int(data["env_steps"].sum()),
+                 "planner_wall_s": round(float(np.nansum(data["wall"])), 1) if "wall" in data else None,
+                 "collect_s": round(time.perf_counter() - t0, 1)}
+        vn = model.get_vec_normalize_env()
+        self.teacher_data = rec
+        if self.resume_model is not None:
+            return stats
+        gamma = float(self.ppo_kwargs.get("gamma", 0.99))
+        if vn is not None:
+            vn.obs_rms, vn.ret_rms = teacher.running_stats(rec["obs"], rec["reward"], rec["done"], gamma)
+            x, r = vn.normalize_obs(rec["obs"]), vn.normalize_reward(rec["reward"])
+        else:
+            x, r = rec["obs"], rec["reward"]
+        t1 = time.perf_counter()
+        losses = teacher.fit_policy(model.policy, x, rec["action"], bc_init.discounted_returns(r, rec["replay"], gamma),
+                                    epochs=a.bc_epochs, batch_size=256, lr=1e-3, progress=not a.no_progress_bar)
+        stats.update(fit_s=round(time.perf_counter() - t1, 1), epochs=a.bc_epochs,
+                     action_mse=[round(lo[0], 6) for lo in losses[-1:]], value_mse=[round(lo[1], 6) for lo in losses[-1:]])
+        clone = self.run_dir / CLONE_DIR  # BC alone, a run directory of its own (agents.evaluate RUN/clone)
+        clone.mkdir(exist_ok=True)
+        model.save(clone / common.MODEL_FILE)
+        if vn is not None:
+            vn.save(str(clone / common.VECNORM_FILE))
+        print(f"teacher: {stats['episodes']} planner episodes ({stats['steps']} steps, planner score "
+              f"{stats['planner_score']}, replayed {stats['replayed_score']}) cloned in {stats.get('fit_s')} s")
+        return stats
 
     def _save_config(self) -> None:
         a, run = self.args, self.run_dir
@@ -499,6 +581,7 @@ class Experiment:
                        "argv": sys.argv if self.argv is None else ["agents.train_ppo", *self.argv],
                        "resumed_from": None if self.resume_model is None else str(self.resume_model),
                        "initialised_from": None if self.init_model is None else str(self.init_model),
+                       "teacher": self.teacher_stats,
                        "versions": _versions(), "flags": vars(a), "previous": self.previous_args}, f, indent=2)
         with open(run / common.CONFIG_FILE, "w") as f:
             yaml.safe_dump({self.env_id.split(":")[-1]: self.hyperparams}, f, sort_keys=True)

@@ -25,8 +25,9 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
+from agents import common
 import cloth_env  # noqa: F401  (registers the ids)
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 from cloth_env.envs import task
 from cloth_env.sim import _validate as check
 
@@ -55,14 +56,14 @@ class CEMConfig:
 class CEMPlanner:
     """Plans one episode at a time in ``gym.make_vec(env_id, population, "vector_entry_point")``."""
 
-    def __init__(self, env_id: str = "ClothDrag-v2", config: CEMConfig | None = None, **env_kwargs) -> None:
+    def __init__(self, env_id: str = common.DEFAULT_ENV_ID, config: CEMConfig | None = None, **env_kwargs) -> None:
         self.config = config or CEMConfig()
         self.env_id = env_id
         self.venv = gym.make_vec(env_id, num_envs=self.config.population,
                                  vectorization_mode="vector_entry_point", **env_kwargs)
         self.unwrapped = self.venv.unwrapped if hasattr(self.venv, "unwrapped") else self.venv
         self.cfg = self.unwrapped.cfg
-        if self.unwrapped._plans is not None:
+        if self.unwrapped.options.action_base is not None:
             raise ValueError("CEMPlanner needs whole handle commands, got action_base='scripted'; "
                              "make the env without action_base")
         self.horizon = self.unwrapped.horizon or self.unwrapped.max_episode_steps
@@ -171,7 +172,7 @@ def run_batch(venv, seeds, variations, policy, horizon: int) -> tuple[np.ndarray
     return score, torn, actions
 
 
-def tune_plan(env_id: str = "ClothDrag-v2", scenes: int = 8, candidates: int = 6, iterations: int = 8,
+def tune_plan(env_id: str = common.DEFAULT_ENV_ID, scenes: int = 8, candidates: int = 6, iterations: int = 8,
               plan: str = "lay_over", extra_waypoints: int = 1, seed0: int = 5000, seed: int = 0,
               init_std: float = 0.04) -> dict:
     """Tune one scripted plan for every scene: CEM over the plan's offsets (its
@@ -225,7 +226,7 @@ def replay(env: gym.Env, actions: np.ndarray, seed: int, variation: int | None =
 
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--env", default="ClothDrag-v2")
+    p.add_argument("--env", default=common.DEFAULT_ENV_ID)
     p.add_argument("--variations", choices=("train", "validation", "test"), default="test")
     p.add_argument("--episodes", type=int, default=100, help="scenes 0..n-1 of the split, one episode each")
     p.add_argument("--first", type=int, default=0, help="start at this scene (split a run over processes; "

@@ -23,8 +23,9 @@ import gymnasium as gym
 import numpy as np
 
 import cloth_env  # noqa: F401  (registers the ids)
+from agents import common
 from agents.planner import run_batch, sequence_controller, waypoint_controller
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 from cloth_env.envs import task
 
 
@@ -46,7 +47,7 @@ def controllers(venv, plan_actions: np.ndarray | None):
 
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--env", default="ClothDrag-v2")
+    p.add_argument("--env", default=common.DEFAULT_ENV_ID)
     p.add_argument("--variations", choices=("train", "validation", "test"), default="test")
     p.add_argument("--scenes", type=int, default=100)
     p.add_argument("--seed0", type=int, default=1000)

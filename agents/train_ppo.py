@@ -84,6 +84,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start a new run from a trained run's policy and observation statistics (its final "
                         "model; like rl-zoo's --trained-agent): fine-tune it with other env kwargs, e.g. "
                         "another reward, and other hyperparameters; the observations must match")
+    p.add_argument("--teacher", nargs="+", default=None, metavar="NPZ",
+                   help="the planner as a teacher: agents.planner --out files (paths or globs) of training "
+                        "scenes; the run starts from their behaviour clone (residual actions; agents/teacher.py)")
+    p.add_argument("--teacher-copies", type=int, default=None,
+                   help="noisy replays per planner episode, labelled back to the planner's path (DART; default 0)")
+    p.add_argument("--teacher-noise", type=float, default=None,
+                   help="std (m) of the smooth noise of those replays (default 0)")
+    p.add_argument("--bc-epochs", type=int, default=None, help="epochs of the clone's fit (default 60)")
+    p.add_argument("--bc-weight", type=float, default=None,
+                   help="weight of the behaviour-cloning term during PPO (DAPG-style; default 0: none)")
+    p.add_argument("--bc-decay", type=float, default=None,
+                   help="factor on the BC term's weight per PPO update (default 0.98)")
     p.add_argument("--eval-freq", type=int, default=None,
                    help="env steps between evaluations (default: total/20); 0 disables evaluation")
     p.add_argument("--eval-env-kwargs", nargs="+", default=None, metavar="KW",

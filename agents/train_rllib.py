@@ -1,4 +1,4 @@
-"""Train RLlib PPO (new API stack) on ClothDrag-v0 (or any registered env id), locally or on a Ray cluster.
+"""Train RLlib PPO (new API stack) on a registered env id (default: the newest ClothDrag), locally or on a Ray cluster.
 
 Hyperparameters come from ``agents/hyperparams/rllib_ppo.yml`` (keyed by env id: ``training`` →
 ``PPOConfig.training``, ``model`` → ``DefaultModelConfig``); ``--params`` overrides ``training`` keys.

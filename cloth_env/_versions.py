@@ -4,6 +4,9 @@ Kept free of imports so that ``import cloth_env`` (which registers the ids) stay
 ``TaskConfig()`` itself is v0, bit for bit; v1 is the benchmark (see the env's version history).
 """
 
+# The newest benchmark id: every script's default ``--env`` (``agents.common.DEFAULT_ENV_ID``).
+NEWEST_ID = "ClothDrag-v2"
+
 # The v1 scene: the handle's plan stays within 0.47 m of the pin (the cloth is 0.5 m wide), so the
 # target drape is reachable by a near-inextensible cloth (largest strain ≈ 5 %); a 2× stiffer
 # cloth than v0's, tearing by strain (15 %), which keeps its meaning across stiffness, and a

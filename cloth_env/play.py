@@ -1,6 +1,6 @@
 """Drive the ClothDrag handle with the keyboard, as in the lab report.
 
-    python -m cloth_env.play [--speed 0.15] [--seed 0]
+    python -m cloth_env.play [--env ClothDrag-v2] [--speed 0.15] [--seed 0]
 
 Arrow keys move the handle in x (left/right) and y (up = away from the cloth, towards the sphere);
 ``Q`` / ``A`` (or Page Up / Page Down) move it up / down; ``R`` resets; ``Esc`` or closing the
@@ -15,6 +15,8 @@ import os
 
 import numpy as np
 
+from cloth_env._versions import NEWEST_ID
+
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
 
@@ -27,7 +29,8 @@ def key_action(pressed, pg, speed: float) -> np.ndarray:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description="Keyboard control of ClothDrag-v0 (arrows, Q/A, R, Esc).")
+    p = argparse.ArgumentParser(description="Keyboard control of a ClothDrag env (arrows, Q/A, R, Esc).")
+    p.add_argument("--env", default=NEWEST_ID, help="registered ClothDrag id")
     p.add_argument("--speed", type=float, default=0.15, help="action magnitude per key, in (0, 1]")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-frames", type=int, default=0, help="stop after this many steps (0 = never)")
@@ -40,7 +43,7 @@ def main(argv=None) -> int:
 
     import cloth_env  # noqa: F401
 
-    env = gym.make("ClothDrag-v0", render_mode="human", max_episode_steps=10**9)
+    env = gym.make(args.env, render_mode="human", max_episode_steps=10**9)
     obs, info = env.reset(seed=args.seed)
     frames, ret = 0, 0.0
     try:
@@ -57,7 +60,7 @@ def main(argv=None) -> int:
             obs, r, terminated, truncated, info = env.step(action)
             ret += r
             frames += 1
-            pg.display.set_caption(f"ClothDrag-v0  drape {info['drape_score']:.2f}  coverage "
+            pg.display.set_caption(f"{args.env}  drape {info['drape_score']:.2f}  coverage "
                                    f"{info['coverage']:.2f}  torn {info['torn_total']}  return {ret:.1f}")
             if terminated or truncated or reset:
                 why = "destroyed" if info["destroyed"] else "instability" if info["instability"] else "reset"

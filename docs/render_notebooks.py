@@ -3,7 +3,7 @@
 ``notebooks/*.ipynb`` are kept without outputs (the tests run them with tiny budgets). This script
 runs each one top to bottom with its own (notebook) settings and writes the executed copy to
 ``docs/notebooks/<name>.ipynb``, with a first cell giving the command, date, wall time and machine
-(``cloth_env.bench._report``). mkdocs-jupyter shows those copies as they are (no execution at build
+(``cloth_env.bench.report``). mkdocs-jupyter shows those copies as they are (no execution at build
 time).
 
     python docs/render_notebooks.py                  # all notebooks
@@ -26,7 +26,7 @@ def main(argv=None) -> None:
     import nbclient
     import nbformat
 
-    from cloth_env.bench._report import Run
+    from cloth_env.bench.report import Run
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("names", nargs="*", help="notebook names without .ipynb (default: all)")

@@ -243,7 +243,7 @@ def test_docs_size():
 
 
 def test_report_header(tmp_path):
-    from cloth_env.bench._report import Run
+    from cloth_env.bench.report import Run
 
     run = Run("cloth_env.bench.kernel", ["--quick", "--md", "x y.md"])
     out = run.write(tmp_path / "r.md", "| a |\n|---|\n| 1 |")

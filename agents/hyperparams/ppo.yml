@@ -144,28 +144,62 @@ ClothDrag-v2: &v2
   batch_size: 1024
   n_epochs: 4
 
-# What `python -m agents.train_ppo` trains with no flags (common.TRAIN_RECIPE): residual PPO on
-# the v2 plan, on the 500 training scenes, 20 min; evaluated during training on the validation
-# scenes (a third seed stream), and at the end once on the 100 held-out test scenes (heldout).
-ClothDrag-v2-benchmark:
+# The benchmark's protocol (issue 44): every learner trains 2 M env-steps per seed on the 500
+# training scenes (SoftGym's reduced-state budget; wall time and the machine are reported next to
+# it, not used as the rule), is evaluated during training on the validation scenes (a third seed
+# stream) and at the end once on the 100 held-out test scenes (heldout).
+ClothDrag-v2-from-scratch: &v2_protocol
   <<: *v2
   env: ClothDrag-v2
   env_kwargs:
     variations: train
     obs_frame: sphere
-    action_base: scripted
-    residual_scale: 0.05
   eval_env_kwargs:
     variations: validation
+  n_timesteps: !!float 2e6
+  eval_freq: 65536
+  eval_episodes: 20
+  save_freq: 262144
+  heldout: test
+
+# What `python -m agents.train_ppo` trains with no flags (common.TRAIN_RECIPE): residual PPO on
+# the v2 plan, at the protocol's budget.
+ClothDrag-v2-benchmark:
+  <<: *v2_protocol
+  env_kwargs:
+    variations: train
+    obs_frame: sphere
+    action_base: scripted
+    residual_scale: 0.05
   # Small exploration noise and residuals: v1's cloth tears above 15 % strain. Gaussian residuals
   # of std 0.082 on the plan tore 14 of 32 training episodes at residual_scale 0.1 and 2 of 32 at
   # 0.05 (the plan alone: 0); at log_std -1.0 most first episodes were destroyed within 2-7 steps.
   policy_kwargs: "dict(log_std_init=-2.5, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
   learning_rate: !!float 1e-4
   target_kl: 0.03
-  n_timesteps: !!float 1e7
-  time_limit: 20
-  eval_freq: 65536
-  eval_episodes: 20
-  save_freq: 262144
-  heldout: test
+
+# The planner as a teacher (issue 44): residual PPO whose start policy is the behaviour clone of the
+# CEM planner's episodes on training scenes (agents/teacher.py; the planner's paths stay within 0.3 m
+# of the plan's per axis, so residual_scale 0.3 replays them exactly), with DART copies (each
+# episode replayed 4 more times with 2 cm of smooth noise on the handle, labelled back towards the
+# planner's path), fine-tuned with smooth exploration (gSDE: docs/results/noise_probe_v2.md, white
+# noise of 1.5 cm tore 25 of 32 episodes, gSDE 5-12 of 32) and a decaying behaviour-cloning term.
+ClothDrag-v2-teacher: &v2_teacher
+  <<: *v2_protocol
+  env_kwargs:
+    variations: train
+    obs_frame: sphere
+    action_base: scripted
+    residual_scale: 0.3
+  teacher: runs/planner_train/train_*.npz
+  teacher_copies: 4
+  teacher_noise: 0.02
+  bc_epochs: 60
+  bc_weight: 1.0
+  bc_decay: 0.99
+  use_sde: true
+  sde_sample_freq: -1
+  policy_kwargs: "dict(log_std_init=-6.0, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  learning_rate: !!float 3e-5
+  target_kl: 0.02
+  eval_freq: 131072

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cloth_env.bench._report import Run
+from cloth_env.bench.report import Run
 from cloth_env.sim import INTEGRATORS, Control, Scene, Solver, build_grid_cloth, max_strain
 from cloth_env.sim._kernels.integrators import run_semi_implicit_generic
 

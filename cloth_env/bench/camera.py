@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 
 SIZES = (64, 128)
 BATCHES = (1, 16)

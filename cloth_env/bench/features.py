@@ -33,7 +33,7 @@ import time
 import numba
 import numpy as np
 
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 from cloth_env.sim import (Box, Capsule, Plane, Scene, Solver, Sphere, SpringFamily, Tearing, Wind,
                            build_grid_cloth)
 

@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 
 SIZES = (16, 32, 64)
 THREADS = (1, 2)

@@ -33,7 +33,7 @@ import time
 
 import numpy as np
 
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 
 FAST = {"substep_bound": "spectral", "substep_safety": 0.9}  # lever 1 (margin: see the stability page)
 

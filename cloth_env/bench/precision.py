@@ -27,7 +27,7 @@ import warnings
 
 import numpy as np
 
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 
 BATCHES = (1, 16, 64)
 DTYPES = ("float64", "float32")

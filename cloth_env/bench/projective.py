@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 from cloth_env.sim import Scene, Solver, SpringFamily, build_grid_cloth, stable_substeps
 
 DT = 0.05

@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 from cloth_env.sim._jit import _FAST, prange
 
 import numba
@@ -147,10 +147,7 @@ def kernel(repeats: int, batch: int = 16) -> dict:
         ctrl = Control(handle_velocity=np.zeros((batch, 3)))
         per = _best(lambda: solver.step(st, control=ctrl), repeats=repeats, min_time=0.2)
         out[label] = per / (batch * env.solver.substeps * m.n_springs)
-    grid = env.solver._grid
-    out["buffer bytes per cloth"] = sum(a.nbytes for a in (grid.mass, grid.inv_mass, grid._alive, grid._g,
-                                                           grid._k, grid._nu, *grid._bufs)) / batch \
-        + len(grid.rest) * grid.rest[0].nbytes / batch
+    out["buffer bytes per cloth"] = env.solver.buffer_bytes / batch
     env.close()
     return out
 

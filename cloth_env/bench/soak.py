@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 
 ENV_ID = "cloth_env:ClothDrag-v0"
 

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 from cloth_env.sim.bounds import BOUNDS, model_bounds
 from cloth_env.sim import (INTEGRATORS, Control, Plane, Scene, Solver, Sphere, SpringFamily,
                            Tearing, build_grid_cloth, kinetic_energy, max_strain, spring_energy)

@@ -11,8 +11,8 @@ warm Numba cache.
    - ``physics``: the physics-only loop's time per call;
    - ``reset motion``: the env's ``Solver.step`` calls beyond that (the autoresetting sub-envs'
      start motion runs inside the same call, ``task.OFFSET_STEPS`` control steps each);
-   - ``task metrics``: ``_evaluate`` (reward terms, score, termination inputs; compiled);
-   - ``observation``: ``_observe``;
+   - ``task metrics``: ``evaluate`` (reward terms, score, termination inputs; compiled);
+   - ``observation``: ``observe``;
    - ``Python``: the rest of ``step`` (checks, actions, draws of resetting sub-envs, infos).
 
    "env / physics" is the step's time over the physics-only loop's.
@@ -38,7 +38,7 @@ import tracemalloc
 
 import numpy as np
 
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 
 ENV_ID = "ClothDrag-v2"
 NUM_ENVS = (1, 4, 16, 64, 256)
@@ -80,8 +80,8 @@ class Split:
         env.reset(seed=seed)
         self.spent = dict.fromkeys(("solver", "task metrics", "observation"), 0.0)
         env.solver.step = _Timed(env.solver.step, self.spent, "solver")
-        env._evaluate = _Timed(env._evaluate, self.spent, "task metrics")
-        env._observe = _Timed(env._observe, self.spent, "observation")
+        env.evaluate = _Timed(env.evaluate, self.spent, "task metrics")
+        env.observe = _Timed(env.observe, self.spent, "observation")
         # the twin: the same solver, its cloths in the env's scenes, from the env's current state
         self.solver = build.solver(env.cfg, env.scene, env.variations, batch=n)
         self.state = self.solver.make_state()

@@ -17,7 +17,7 @@ import argparse
 
 import numpy as np
 
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 from cloth_env.sim import Control, Scene, Solver, Tearing, build_grid_cloth
 
 # name → (handle velocity m/s, duration s)

@@ -37,7 +37,7 @@ import time
 
 import numpy as np
 
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 
 ENV_ID = "cloth_env:ClothDrag-v0"
 NUM_ENVS = (1, 4, 16, 64)
@@ -342,7 +342,8 @@ HOST_REPEATS = 5  # runs of the step split (the machine is shared: medians)
 
 
 # -- main -------------------------------------------------------------------------------------------
-def main(argv=None) -> None:
+def _parse(argv):
+    """The checked flags, with the derived settings: ``(args, repeats, env_steps, nums, cold, kwargs)``."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="num_envs 1, 4, 16; 3 repeats; no cold-cache run")
     p.add_argument("--repeats", type=int, default=None, help="default 5, quick 3")
@@ -369,19 +370,11 @@ def main(argv=None) -> None:
         if not isinstance(extra, dict):
             p.error(f"--env-kwargs must be a JSON object of env keywords, got {a.env_kwargs!r}")
         kwargs.update(extra)
+    return a, repeats, env_steps, nums, cold, kwargs
 
-    from cloth_env.envs import task
-    fields = {f.name for f in dataclasses.fields(task.TaskConfig)}  # env kwargs that are scene settings
-    substeps = task.make_solver(task.TaskConfig(**{k: v for k, v in kwargs.items() if k in fields})).substeps
-    run = Run("cloth_env.bench.throughput", argv).tee()
-    setting = ", ".join(f"{k}={v!r}" for k, v in kwargs.items() if k not in ("rows", "cols"))
-    print(f"ClothDrag-v0 scene ({a.cloth}×{a.cloth} cloth, {substeps} substeps per 0.05 s control step"
-          f"{'; ' + setting if setting else ''}), uniform random actions, {repeats} repeats, medians; "
-          f"machine: {os.cpu_count()} cores.\n")
 
-    rows = bench_backends(nums, repeats, env_steps, a.max_procs, kwargs)
-    by = {(r["n"], r["backend"]): r["steps_per_s"] for r in rows}
-    names = list(dict.fromkeys(r["backend"] for r in rows))
+def _backends_tables(by: dict, names: list[str], nums, substeps: int) -> None:
+    """Env-steps/s of every backend and the native env's ratio to the others."""
     print("| backend | " + " | ".join(f"{n} env{'s' if n > 1 else ''}" for n in nums) + " |")
     print("|---|" + "---|" * len(nums))
     for name in names:
@@ -400,7 +393,9 @@ def main(argv=None) -> None:
             cells.append("—" if ref is None else f"{nat / ref:.1f}×")
         print(f"| native / {other} | " + " | ".join(cells) + " |")
 
-    n_host = 16 if 16 in nums else max(nums)
+
+def _host_split(n_host: int, kwargs: dict) -> tuple[dict, float]:
+    """Print where a native step's time goes; returns the medians and the time outside physics (ms)."""
     host_steps = 1200  # long enough to include many autoresets (random actions tear within ~20 steps)
     host_share(n_host, steps=20, kwargs=kwargs)  # warm-up: reset solvers of every batch size
     samples = [host_share(n_host, steps=host_steps, kwargs=kwargs) for _ in range(HOST_REPEATS)]
@@ -414,19 +409,22 @@ def main(argv=None) -> None:
           f"take that much longer on average) + separate reset solvers {hs['resets']:.2f} ms "
           f"({pct(hs['resets']):.0f} %) + everything outside physics (task evaluation, observations, infos, "
           f"reset draws) {rest:.2f} ms ({pct(rest):.0f} %).\n")
-    if a.backends_only:
-        nat16, sub16 = by.get((16, "native ClothDragVectorEnv")), by.get((16, "SB3 SubprocVecEnv"))
-        if nat16 and sub16:
-            reset = hs["resets"] + hs["reset_in_batch"]
-            print(f"Issue 14's targets at 16 envs: ≥ 5 000 env-steps/s → {nat16:,.0f}; ≥ 3× SB3 SubprocVecEnv → "
-                  f"{nat16 / sub16:.1f}×; task evaluation, observations and reset motion ≤ 15 % of a step → "
-                  f"{pct(rest):.0f} % outside the batched physics call; {pct(rest + reset):.0f} % counting the "
-                  f"reset motion's physics too ({pct(reset):.0f} %).")
-        run.finish(a.md)
-        return
+    return hs, rest
 
-    batches = (1, 16, 64)
-    med, springs, sub = bench_kernel(batches, repeats)
+
+def _issue14_line(by: dict, hs: dict, rest: float) -> None:
+    """The step split against issue 14's targets at 16 envs (when both backends ran there)."""
+    nat16, sub16 = by.get((16, "native ClothDragVectorEnv")), by.get((16, "SB3 SubprocVecEnv"))
+    if nat16 and sub16:
+        pct = lambda v: 100 * v / hs["total"]  # noqa: E731
+        reset = hs["resets"] + hs["reset_in_batch"]
+        print(f"Issue 14's targets at 16 envs: ≥ 5 000 env-steps/s → {nat16:,.0f}; ≥ 3× SB3 SubprocVecEnv → "
+              f"{nat16 / sub16:.1f}×; task evaluation, observations and reset motion ≤ 15 % of a step → "
+              f"{pct(rest):.0f} % outside the batched physics call; {pct(rest + reset):.0f} % counting the "
+              f"reset motion's physics too ({pct(reset):.0f} %).")
+
+
+def _kernel_table(med: dict, springs: int, sub: int, batches) -> None:
     print(f"Kernel: ns per spring-substep ({springs} springs per cloth, {sub} substeps), Solver.step on a "
           "batch vs the plain NumPy step (one cloth; scene without colliders and tearing, which it cannot do).\n")
     print("| scene | " + " | ".join(f"batch {b}" for b in batches) + " | NumPy | NumPy / batch 64 |")
@@ -437,7 +435,8 @@ def main(argv=None) -> None:
         tail = f"{med['NumPy']:.1f} | {med['NumPy'] / med[label, batches[-1]]:.0f}×" if same else "— | —"
         print(f"| {label} | " + " | ".join(cells) + f" | {tail} |")
 
-    warm, cold_r, profile = bench_first(cold)
+
+def _first_table(warm: dict, cold_r: dict | None, profile: dict) -> None:
     print("\nFirst `gym.make(\"ClothDrag-v0\")` + `reset` + `step` in a fresh process (seconds).\n")
     print("| Numba cache | import gymnasium + cloth_env | make | reset | step | make + reset + step |")
     print("|---|---|---|---|---|---|")
@@ -449,8 +448,8 @@ def main(argv=None) -> None:
     print("\nWarm make + reset + step, where the time goes (cProfile, s, separate process): "
           + ", ".join(f"{k} {v:.2f}" for k, v in profile.items()))
 
-    n_feat = 16
-    feats = bench_features(n_feat, repeats, max(2, env_steps // n_feat))
+
+def _features_table(feats: dict, n_feat: int) -> None:
     full = feats["full: sphere + tearing + wind gusts"][0]
     print(f"\nScene features in the native vector env ({n_feat} envs, actions |v| ≤ 0.2 m/s), ms per vector step.\n")
     print("| scene (env kwargs) | substeps | ms per step | vs full | springs torn |")
@@ -458,7 +457,9 @@ def main(argv=None) -> None:
     for name, (ms, torn, sub) in feats.items():
         print(f"| {name} | {sub} | {ms:.1f} | {100 * (ms / full - 1):+.0f} % | {torn} |")
 
-    # The targets of issue 6, from the figures above.
+
+def _issue6_table(by: dict, med: dict, batches, warm: dict) -> None:
+    """The targets of issue 6, from the figures above."""
     nat16, sub16 = by.get((16, "native ClothDragVectorEnv")), by.get((16, "SB3 SubprocVecEnv"))
     free, env_k = med["no colliders, no tearing", batches[-1]], med["env scene (ground + sphere + tearing)", batches[-1]]
     first = warm["make_s"] + warm["reset_s"] + warm["step_s"]
@@ -475,6 +476,36 @@ def main(argv=None) -> None:
           f"{env_k:.2f} (env scene) | {yes(free <= 2)} |")
     print(f"| kernel ≥ 50× the NumPy step | {med['NumPy'] / free:.0f}× | {yes(med['NumPy'] / free >= 50)} |")
     print(f"| warm first `gym.make` + `reset` + `step` ≤ 1 s | {first:.2f} s | {yes(first <= 1)} |")
+
+
+def main(argv=None) -> None:
+    a, repeats, env_steps, nums, cold, kwargs = _parse(argv)
+    from cloth_env.envs import task
+    fields = {f.name for f in dataclasses.fields(task.TaskConfig)}  # env kwargs that are scene settings
+    substeps = task.make_solver(task.TaskConfig(**{k: v for k, v in kwargs.items() if k in fields})).substeps
+    run = Run("cloth_env.bench.throughput", argv).tee()
+    setting = ", ".join(f"{k}={v!r}" for k, v in kwargs.items() if k not in ("rows", "cols"))
+    print(f"ClothDrag-v0 scene ({a.cloth}×{a.cloth} cloth, {substeps} substeps per 0.05 s control step"
+          f"{'; ' + setting if setting else ''}), uniform random actions, {repeats} repeats, medians; "
+          f"machine: {os.cpu_count()} cores.\n")
+
+    rows = bench_backends(nums, repeats, env_steps, a.max_procs, kwargs)
+    by = {(r["n"], r["backend"]): r["steps_per_s"] for r in rows}
+    _backends_tables(by, list(dict.fromkeys(r["backend"] for r in rows)), nums, substeps)
+    hs, rest = _host_split(16 if 16 in nums else max(nums), kwargs)
+    if a.backends_only:
+        _issue14_line(by, hs, rest)
+        run.finish(a.md)
+        return
+
+    batches = (1, 16, 64)
+    med, springs, sub = bench_kernel(batches, repeats)
+    _kernel_table(med, springs, sub, batches)
+    warm, cold_r, profile = bench_first(cold)
+    _first_table(warm, cold_r, profile)
+    n_feat = 16
+    _features_table(bench_features(n_feat, repeats, max(2, env_steps // n_feat)), n_feat)
+    _issue6_table(by, med, batches, warm)
     run.finish(a.md)
 
 

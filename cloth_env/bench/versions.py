@@ -13,11 +13,12 @@ repeats.
 from __future__ import annotations
 
 import argparse
+import functools
 import time
 
 import numpy as np
 
-from cloth_env.bench._report import Run, add_md_argument
+from cloth_env.bench.report import Run, add_md_argument
 
 
 def _native(env_id: str, n: int, kwargs: dict):
@@ -28,12 +29,18 @@ def _native(env_id: str, n: int, kwargs: dict):
     return gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
 
 
+def _monitored(env_id: str, kwargs: dict):
+    """One env as SB3's training wraps it (``Monitor``: episode statistics)."""
+    import gymnasium as gym
+    from stable_baselines3.common.monitor import Monitor
+
+    return Monitor(gym.make(f"cloth_env:{env_id}", **kwargs))
+
+
 def _subproc(env_id: str, n: int, kwargs: dict):
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    from agents.common import EnvFactory
-
-    return SubprocVecEnv([EnvFactory(f"cloth_env:{env_id}", kwargs, None) for _ in range(n)])
+    return SubprocVecEnv([functools.partial(_monitored, env_id, kwargs) for _ in range(n)])
 
 
 def _rate(env, n: int, steps: int, rng: np.random.Generator, sb3: bool) -> float:

@@ -110,7 +110,7 @@ def compile_times() -> None:
 
 
 if __name__ == "__main__":
-    from cloth_env.bench._report import Run
+    from cloth_env.bench.report import Run
 
     run = Run("cloth_env.bench.vs_rev", sys.argv[1:]).tee()  # --md PATH: also write the output there
     md = sys.argv[sys.argv.index("--md") + 1] if "--md" in sys.argv[:-1] else None

@@ -255,166 +255,219 @@ def _ratio_bounds(q, r, z0, z1):
     return min(min(a, b), min(c, d)), max(max(a, b), max(c, d))
 
 
+@njit_inline
+def _clear(zbuf, label, ground_inv, use_ground):
+    """1. Every pixel on the ground (its inverse depth) or the sky (0)."""
+    h, w = zbuf.shape
+    for i in range(h):
+        for j in range(w):
+            g = ground_inv[i, j] if use_ground else 0.0
+            zbuf[i, j] = g
+            label[i, j] = _GROUND_ID if g > 0.0 else _SKY_ID
+
+
+@njit_inline
+def _sphere_window(qx, qy, qz, r, near, focal, h, w):
+    """Pixel rows i0..i1 and columns j0..j1 that the sphere (camera-space centre q, radius r) can
+    cover; none (i1 = -1) when it lies wholly in front of the near plane."""
+    cx, cy = 0.5 * w, 0.5 * h
+    i0, i1, j0, j1 = 0, h - 1, 0, w - 1
+    if qz + r <= near:
+        i1 = -1  # entirely in front of the near plane: nothing to draw
+    elif qz - r > 1e-3 * r:
+        ax0, ax1 = _ratio_bounds(qx, r, qz - r, qz + r)  # the sphere's camera-space box
+        ay0, ay1 = _ratio_bounds(qy, r, qz - r, qz + r)
+        j0 = max(0, int(math.floor(cx + focal * ax0 - 0.5)) - 1)
+        j1 = min(w - 1, int(math.ceil(cx + focal * ax1 - 0.5)) + 1)
+        i0 = max(0, int(math.floor(cy - focal * ay1 - 0.5)) - 1)
+        i1 = min(h - 1, int(math.ceil(cy - focal * ay0 - 0.5)) + 1)
+    return i0, i1, j0, j1
+
+
+@njit_inline
+def _draw_sphere(zbuf, label, rays, eye, basis, scx, scy, scz, r, near, focal):
+    """2. Ray-cast the sphere (centre (scx, scy, scz), radius r > 0) into the z-buffer, per pixel
+    inside its screen bound."""
+    h, w = zbuf.shape
+    ox, oy, oz = eye[0] - scx, eye[1] - scy, eye[2] - scz
+    cterm = ox * ox + oy * oy + oz * oz - r * r
+    qx = -(basis[0, 0] * ox + basis[0, 1] * oy + basis[0, 2] * oz)
+    qy = -(basis[1, 0] * ox + basis[1, 1] * oy + basis[1, 2] * oz)
+    qz = -(basis[2, 0] * ox + basis[2, 1] * oy + basis[2, 2] * oz)
+    i0, i1, j0, j1 = _sphere_window(qx, qy, qz, r, near, focal, h, w)
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            dx, dy, dz = rays[i, j, 0], rays[i, j, 1], rays[i, j, 2]
+            a = dx * dx + dy * dy + dz * dz
+            hb = dx * ox + dy * oy + dz * oz
+            disc = hb * hb - a * cterm
+            if disc >= 0.0:
+                sq = math.sqrt(disc)
+                t = (-hb - sq) / a
+                if t < near:
+                    t = (-hb + sq) / a
+                if t >= near:
+                    inv = 1.0 / t
+                    if inv > zbuf[i, j]:
+                        zbuf[i, j] = inv
+                        label[i, j] = _SPHERE_ID
+
+
+@njit_inline
+def _project(xb, eye, basis, focal, cx, cy, px, py, iz):
+    """Screen position (px, py) and inverse camera depth iz of every particle of one cloth
+    ``xb`` (N, 3); iz = -1 for particles behind the eye or not finite."""
+    ex, ey, ez = eye[0], eye[1], eye[2]
+    for p in range(xb.shape[0]):
+        vx, vy, vz = xb[p, 0] - ex, xb[p, 1] - ey, xb[p, 2] - ez
+        zc = basis[2, 0] * vx + basis[2, 1] * vy + basis[2, 2] * vz
+        if zc > 1e-9 and math.isfinite(zc):
+            xc = basis[0, 0] * vx + basis[0, 1] * vy + basis[0, 2] * vz
+            yc = basis[1, 0] * vx + basis[1, 1] * vy + basis[1, 2] * vz
+            px[p] = cx + focal * xc / zc
+            py[p] = cy - focal * yc / zc
+            iz[p] = 1.0 / zc
+            if not (math.isfinite(px[p]) and math.isfinite(py[p])):
+                iz[p] = -1.0
+        else:
+            iz[p] = -1.0  # behind the eye or not finite: its triangles are skipped
+            px[p] = 0.0
+            py[p] = 0.0
+
+
+@njit_inline
+def _face_shade(xb, a0, a1, a2, eye, light, ambient, shading):
+    """Flat Lambert shade of triangle (a0, a1, a2), its normal turned to the camera, signed: + for
+    the front face, - for the back."""
+    ex, ey, ez = eye[0], eye[1], eye[2]
+    e1x = xb[a1, 0] - xb[a0, 0]
+    e1y = xb[a1, 1] - xb[a0, 1]
+    e1z = xb[a1, 2] - xb[a0, 2]
+    e2x = xb[a2, 0] - xb[a0, 0]
+    e2y = xb[a2, 1] - xb[a0, 1]
+    e2z = xb[a2, 2] - xb[a0, 2]
+    nx = e1y * e2z - e1z * e2y
+    ny = e1z * e2x - e1x * e2z
+    nz = e1x * e2y - e1y * e2x
+    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+    facing = nx * (ex - xb[a0, 0]) + ny * (ey - xb[a0, 1]) + nz * (ez - xb[a0, 2])
+    side = 1.0 if facing > 0.0 else -1.0
+    lam = 0.0
+    if nn > 0.0:
+        lam = max(0.0, side * (nx * light[0] + ny * light[1] + nz * light[2]) / nn)
+    sh = (ambient + (1.0 - ambient) * lam) if shading else 1.0
+    return side * sh
+
+
+@njit_inline
+def _draw_triangles(xb, tri, vis, px, py, iz, inv_near, zbuf, label, tshade, want_rgb, eye, light,
+                    ambient, shading):
+    """3. Rasterise one cloth's visible triangles into the z-buffer (edge functions, perspective-
+    correct depth); ``tshade`` gets each triangle's signed shade (:func:`_face_shade`)."""
+    h, w = zbuf.shape
+    for t in range(tri.shape[0]):
+        tshade[t] = 1.0
+        if not vis[t]:
+            continue
+        a0, a1, a2 = tri[t, 0], tri[t, 1], tri[t, 2]
+        z0, z1, z2 = iz[a0], iz[a1], iz[a2]
+        if z0 <= 0.0 or z1 <= 0.0 or z2 <= 0.0:
+            continue
+        if z0 > inv_near and z1 > inv_near and z2 > inv_near:
+            continue  # wholly closer than near
+        area = _edge(px, py, a0, a1, px[a2], py[a2])
+        if area == 0.0:
+            continue
+        sg = 1.0 if area > 0.0 else -1.0
+        xmin = min(px[a0], min(px[a1], px[a2]))
+        xmax = max(px[a0], max(px[a1], px[a2]))
+        ymin = min(py[a0], min(py[a1], py[a2]))
+        ymax = max(py[a0], max(py[a1], py[a2]))
+        j0 = max(0, int(math.ceil(xmin - 0.5)))
+        j1 = min(w - 1, int(math.floor(xmax - 0.5)))
+        i0 = max(0, int(math.ceil(ymin - 0.5)))
+        i1 = min(h - 1, int(math.floor(ymax - 0.5)))
+        if want_rgb:
+            tshade[t] = _face_shade(xb, a0, a1, a2, eye, light, ambient, shading)
+        for i in range(i0, i1 + 1):
+            yy = i + 0.5
+            for j in range(j0, j1 + 1):
+                xx = j + 0.5
+                w0 = sg * _edge(px, py, a1, a2, xx, yy)
+                w1 = sg * _edge(px, py, a2, a0, xx, yy)
+                w2 = sg * _edge(px, py, a0, a1, xx, yy)
+                if w0 >= 0.0 and w1 >= 0.0 and w2 >= 0.0:
+                    s = w0 + w1 + w2
+                    if s > 0.0:
+                        inv = (w0 * z0 + w1 * z1 + w2 * z2) / s
+                        if inv <= inv_near and inv > zbuf[i, j]:
+                            zbuf[i, j] = inv
+                            label[i, j] = t
+
+
+@njit_inline
+def _shade(zbuf, label, tshade, rays, eye, scx, scy, scz, r, near, far, dch, want_rgb, shading, palette,
+           light, ambient, outb):
+    """4. Shade the winner of each pixel and quantise its depth into ``outb`` (H, W, C)."""
+    h, w = zbuf.shape
+    ex, ey, ez = eye[0], eye[1], eye[2]
+    scale = 255.0 / (far - near)
+    for i in range(h):
+        for j in range(w):
+            inv = zbuf[i, j]
+            if dch >= 0:
+                q = 255.0
+                if inv > 0.0:
+                    q = min(255.0, max(0.0, (1.0 / inv - near) * scale))
+                outb[i, j, dch] = np.uint8(int(q + 0.5))
+            if want_rgb:
+                lab = label[i, j]
+                k = 0
+                sh = 1.0
+                if lab >= 0:
+                    sh = tshade[lab]
+                    k = 3 if sh > 0.0 else 4
+                    sh = abs(sh)
+                elif lab == _GROUND_ID:
+                    k = 1
+                elif lab == _SPHERE_ID:
+                    k = 2
+                    if shading:
+                        z = 1.0 / inv
+                        nx = (ex + z * rays[i, j, 0] - scx) / r
+                        ny = (ey + z * rays[i, j, 1] - scy) / r
+                        nz = (ez + z * rays[i, j, 2] - scz) / r
+                        lam = max(0.0, nx * light[0] + ny * light[1] + nz * light[2])
+                        sh = ambient + (1.0 - ambient) * lam
+                for c in range(3):
+                    outb[i, j, c] = np.uint8(int(min(255.0, palette[k, c] * sh) + 0.5))
+
+
 @njit_parallel
 def _render(x, tri, visible, centers, radii, rays, ground_inv, eye, basis, focal, near, far,
             use_ground, shading, palette, light, ambient, nchan, out):
+    """Every cloth of the batch (a ``prange``): ground or sky, sphere, cloth, then shading."""
     nb, n = x.shape[0], x.shape[1]
-    nt = tri.shape[0]
     h, w = rays.shape[0], rays.shape[1]
-    cx, cy = 0.5 * w, 0.5 * h
-    inv_near = 1.0 / near
-    scale = 255.0 / (far - near)
     want_rgb = nchan >= 3
     dch = 0 if nchan == 1 else (3 if nchan == 4 else -1)
-    ex, ey, ez = eye[0], eye[1], eye[2]
     for b in prange(nb):
         zbuf = np.empty((h, w))
         label = np.empty((h, w), dtype=np.int32)
-        # 1. ground or sky
-        for i in range(h):
-            for j in range(w):
-                g = ground_inv[i, j] if use_ground else 0.0
-                zbuf[i, j] = g
-                label[i, j] = _GROUND_ID if g > 0.0 else _SKY_ID
-        # 2. sphere, per pixel inside its screen bound
+        _clear(zbuf, label, ground_inv, use_ground)
         r = radii[b]
         scx, scy, scz = centers[b, 0], centers[b, 1], centers[b, 2]
         if r > 0.0:
-            ox, oy, oz = ex - scx, ey - scy, ez - scz
-            cterm = ox * ox + oy * oy + oz * oz - r * r
-            qx = -(basis[0, 0] * ox + basis[0, 1] * oy + basis[0, 2] * oz)
-            qy = -(basis[1, 0] * ox + basis[1, 1] * oy + basis[1, 2] * oz)
-            qz = -(basis[2, 0] * ox + basis[2, 1] * oy + basis[2, 2] * oz)
-            i0, i1, j0, j1 = 0, h - 1, 0, w - 1
-            if qz + r <= near:
-                i1 = -1  # entirely in front of the near plane: nothing to draw
-            elif qz - r > 1e-3 * r:
-                ax0, ax1 = _ratio_bounds(qx, r, qz - r, qz + r)  # the sphere's camera-space box
-                ay0, ay1 = _ratio_bounds(qy, r, qz - r, qz + r)
-                j0 = max(0, int(math.floor(cx + focal * ax0 - 0.5)) - 1)
-                j1 = min(w - 1, int(math.ceil(cx + focal * ax1 - 0.5)) + 1)
-                i0 = max(0, int(math.floor(cy - focal * ay1 - 0.5)) - 1)
-                i1 = min(h - 1, int(math.ceil(cy - focal * ay0 - 0.5)) + 1)
-            for i in range(i0, i1 + 1):
-                for j in range(j0, j1 + 1):
-                    dx, dy, dz = rays[i, j, 0], rays[i, j, 1], rays[i, j, 2]
-                    a = dx * dx + dy * dy + dz * dz
-                    hb = dx * ox + dy * oy + dz * oz
-                    disc = hb * hb - a * cterm
-                    if disc >= 0.0:
-                        sq = math.sqrt(disc)
-                        t = (-hb - sq) / a
-                        if t < near:
-                            t = (-hb + sq) / a
-                        if t >= near:
-                            inv = 1.0 / t
-                            if inv > zbuf[i, j]:
-                                zbuf[i, j] = inv
-                                label[i, j] = _SPHERE_ID
-        # 3. cloth triangles
+            _draw_sphere(zbuf, label, rays, eye, basis, scx, scy, scz, r, near, focal)
         px = np.empty(n)
         py = np.empty(n)
         iz = np.empty(n)
-        for p in range(n):
-            vx, vy, vz = x[b, p, 0] - ex, x[b, p, 1] - ey, x[b, p, 2] - ez
-            zc = basis[2, 0] * vx + basis[2, 1] * vy + basis[2, 2] * vz
-            if zc > 1e-9 and math.isfinite(zc):
-                xc = basis[0, 0] * vx + basis[0, 1] * vy + basis[0, 2] * vz
-                yc = basis[1, 0] * vx + basis[1, 1] * vy + basis[1, 2] * vz
-                px[p] = cx + focal * xc / zc
-                py[p] = cy - focal * yc / zc
-                iz[p] = 1.0 / zc
-                if not (math.isfinite(px[p]) and math.isfinite(py[p])):
-                    iz[p] = -1.0
-            else:
-                iz[p] = -1.0  # behind the eye or not finite: its triangles are skipped
-                px[p] = 0.0
-                py[p] = 0.0
-        tshade = np.empty(nt)
-        for t in range(nt):
-            tshade[t] = 1.0
-            if not visible[b, t]:
-                continue
-            a0, a1, a2 = tri[t, 0], tri[t, 1], tri[t, 2]
-            z0, z1, z2 = iz[a0], iz[a1], iz[a2]
-            if z0 <= 0.0 or z1 <= 0.0 or z2 <= 0.0:
-                continue
-            if z0 > inv_near and z1 > inv_near and z2 > inv_near:
-                continue  # wholly closer than near
-            area = _edge(px, py, a0, a1, px[a2], py[a2])
-            if area == 0.0:
-                continue
-            sg = 1.0 if area > 0.0 else -1.0
-            xmin = min(px[a0], min(px[a1], px[a2]))
-            xmax = max(px[a0], max(px[a1], px[a2]))
-            ymin = min(py[a0], min(py[a1], py[a2]))
-            ymax = max(py[a0], max(py[a1], py[a2]))
-            j0 = max(0, int(math.ceil(xmin - 0.5)))
-            j1 = min(w - 1, int(math.floor(xmax - 0.5)))
-            i0 = max(0, int(math.ceil(ymin - 0.5)))
-            i1 = min(h - 1, int(math.floor(ymax - 0.5)))
-            if want_rgb:  # flat Lambert shade, normal turned to the camera; sign: front (+) / back (-)
-                e1x = x[b, a1, 0] - x[b, a0, 0]
-                e1y = x[b, a1, 1] - x[b, a0, 1]
-                e1z = x[b, a1, 2] - x[b, a0, 2]
-                e2x = x[b, a2, 0] - x[b, a0, 0]
-                e2y = x[b, a2, 1] - x[b, a0, 1]
-                e2z = x[b, a2, 2] - x[b, a0, 2]
-                nx = e1y * e2z - e1z * e2y
-                ny = e1z * e2x - e1x * e2z
-                nz = e1x * e2y - e1y * e2x
-                nn = math.sqrt(nx * nx + ny * ny + nz * nz)
-                facing = nx * (ex - x[b, a0, 0]) + ny * (ey - x[b, a0, 1]) + nz * (ez - x[b, a0, 2])
-                side = 1.0 if facing > 0.0 else -1.0
-                lam = 0.0
-                if nn > 0.0:
-                    lam = max(0.0, side * (nx * light[0] + ny * light[1] + nz * light[2]) / nn)
-                sh = (ambient + (1.0 - ambient) * lam) if shading else 1.0
-                tshade[t] = side * sh
-            for i in range(i0, i1 + 1):
-                yy = i + 0.5
-                for j in range(j0, j1 + 1):
-                    xx = j + 0.5
-                    w0 = sg * _edge(px, py, a1, a2, xx, yy)
-                    w1 = sg * _edge(px, py, a2, a0, xx, yy)
-                    w2 = sg * _edge(px, py, a0, a1, xx, yy)
-                    if w0 >= 0.0 and w1 >= 0.0 and w2 >= 0.0:
-                        s = w0 + w1 + w2
-                        if s > 0.0:
-                            inv = (w0 * z0 + w1 * z1 + w2 * z2) / s
-                            if inv <= inv_near and inv > zbuf[i, j]:
-                                zbuf[i, j] = inv
-                                label[i, j] = t
-        # 4. shade and quantise
-        for i in range(h):
-            for j in range(w):
-                inv = zbuf[i, j]
-                if dch >= 0:
-                    q = 255.0
-                    if inv > 0.0:
-                        q = min(255.0, max(0.0, (1.0 / inv - near) * scale))
-                    out[b, i, j, dch] = np.uint8(int(q + 0.5))
-                if want_rgb:
-                    lab = label[i, j]
-                    k = 0
-                    sh = 1.0
-                    if lab >= 0:
-                        sh = tshade[lab]
-                        k = 3 if sh > 0.0 else 4
-                        sh = abs(sh)
-                    elif lab == _GROUND_ID:
-                        k = 1
-                    elif lab == _SPHERE_ID:
-                        k = 2
-                        if shading:
-                            z = 1.0 / inv
-                            nx = (ex + z * rays[i, j, 0] - scx) / r
-                            ny = (ey + z * rays[i, j, 1] - scy) / r
-                            nz = (ez + z * rays[i, j, 2] - scz) / r
-                            lam = max(0.0, nx * light[0] + ny * light[1] + nz * light[2])
-                            sh = ambient + (1.0 - ambient) * lam
-                    for c in range(3):
-                        out[b, i, j, c] = np.uint8(int(min(255.0, palette[k, c] * sh) + 0.5))
+        _project(x[b], eye, basis, focal, 0.5 * w, 0.5 * h, px, py, iz)
+        tshade = np.empty(tri.shape[0])
+        _draw_triangles(x[b], tri, visible[b], px, py, iz, 1.0 / near, zbuf, label, tshade, want_rgb, eye,
+                        light, ambient, shading)
+        _shade(zbuf, label, tshade, rays, eye, scx, scy, scz, r, near, far, dch, want_rgb, shading, palette,
+               light, ambient, out[b])
 
 
 # -- public entry points --------------------------------------------------------------------------

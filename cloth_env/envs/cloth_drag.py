@@ -456,6 +456,21 @@ class ClothDragEnv(gym.Env):
         if v.space.wind is not None:
             self._wind = np.asarray(v.wind[i], dtype=np.float64)
 
+    # -- read-only views of the current state (agents, benchmarks) -------------------------------
+    def observe(self):
+        """The observation of the current state, as ``reset`` and ``step`` return it (computed again)."""
+        return self._observe()
+
+    def observe_vector(self) -> np.ndarray:
+        """The state vector the env would observe with ``obs_mode="positions"`` (a scripted
+        controller of an image-observation env reads the handle from it)."""
+        return self._observe_vector()
+
+    def metrics(self) -> dict:
+        """The task's metrics of the current state (the infos' drape score, coverage, strain, ...),
+        computed again; no step's tears and no progress potential (their reward terms are 0)."""
+        return self._metrics(0)
+
     # -- helpers ----------------------------------------------------------------------------------
     def _observe(self):
         return self._observer.observe(self.state.x, self.state.v, self.state.alive, self._sphere, self._steps,

@@ -153,8 +153,8 @@ class ClothDragVectorEnv(VectorEnv):
         self._autoreset = np.zeros(b, dtype=bool)
         self._needs_reset = True
         self._renderer = build.Renderer(m, render_mode, o.render_size, self.metadata["render_fps"])
-        self._obs = self._observe()
-        self._metrics = self._evaluate(np.zeros(b, dtype=np.int64))
+        self._obs = self.observe()
+        self._metrics = self.evaluate(np.zeros(b, dtype=np.int64))
 
     # -- Gymnasium vector API -----------------------------------------------------------------
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
@@ -184,7 +184,7 @@ class ClothDragVectorEnv(VectorEnv):
                 self._rngs[i], self._rng_seeds[i] = seeding.np_random(seeds[i])
         start, idx = self._start(rows, options)
         self._restart(rows, start, idx, params=start is not None)
-        metrics, obs = self._evaluate(np.zeros(b, dtype=np.int64)), self._observe()
+        metrics, obs = self.evaluate(np.zeros(b, dtype=np.int64)), self.observe()
         for k, v in metrics.items():
             self._metrics[k][rows] = v[rows]
         assign_rows(self._obs, obs, rows)
@@ -251,8 +251,8 @@ class ClothDragVectorEnv(VectorEnv):
         unstable = ~finite
         live = stepping & finite
         prev = np.where(resetting, np.nan, self._metrics[task.potential_key(cfg)])  # NaN: reset rows start afresh
-        metrics = self._evaluate(torn, prev)
-        obs = self._observe()
+        metrics = self.evaluate(torn, prev)
+        obs = self.observe()
         if unstable.any():  # unstable rows keep their last finite metrics and obs
             for k, v in metrics.items():
                 v[unstable] = self._metrics[k][unstable]
@@ -421,12 +421,15 @@ class ClothDragVectorEnv(VectorEnv):
         self._plan_index[rows] = 0
         self._plan_ref[rows] = self.state.x[rows, self.model.handle]
 
-    def _observe(self):
+    def observe(self):
+        """The observation of every sub-env's current state (one call; what ``step`` returns)."""
         st = self.state  # every sub-env in one call (one render call for images), each with its own sphere
         return self._observer.observe(st.x, st.v, st.alive, self._spheres, self._steps, self._variation,
                                       self._targets)
 
-    def _evaluate(self, torn: np.ndarray, prev_distance: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    def evaluate(self, torn: np.ndarray, prev_distance: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The task's metrics and reward terms of every sub-env's current state (``torn``: springs
+        torn by the step, ``prev_distance``: the objective's potential before it; ``step`` calls it)."""
         self._centers[...] = self._spheres[:, :3]
         self._radii[...] = self._spheres[:, 3]
         out = self._metric_fn(self.state.x, self.state.alive, torn, self._torn_total, self._targets,

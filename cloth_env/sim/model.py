@@ -167,6 +167,41 @@ def build_grid_cloth(
         pinned: particle indices or corner names ("top_left", ...) that never move.
         handle: the kinematic, velocity-controlled corner, or None.
     """
+    rows, cols, width, height, density, origin, u, v = _checked_grid(
+        rows, cols, width, height, density, mass, origin, u_axis, v_axis)
+    _check_families(structural, shear, bending)
+    hx, hy = width / (cols - 1), height / (rows - 1)
+    r_idx, c_idx = np.divmod(np.arange(rows * cols), cols)
+    x0 = origin + np.outer(c_idx * hx, u) + np.outer(r_idx * hy, v)
+
+    # Lumped (Voronoi-area) masses: an edge particle represents half a cell, a corner a quarter.
+    wc = np.where((c_idx == 0) | (c_idx == cols - 1), 0.5, 1.0)
+    wr = np.where((r_idx == 0) | (r_idx == rows - 1), 0.5, 1.0)
+    m = density * hx * hy * wc * wr
+
+    springs, family = _grid_springs(rows, cols, shear is not None, bending is not None)
+    fams = [structural, shear, bending]
+    k = np.array([fams[f].stiffness if fams[f] is not None else 0.0 for f in range(3)])[family]
+    nu = np.array([fams[f].damping if fams[f] is not None else 0.0 for f in range(3)])[family]
+    rest = np.linalg.norm(x0[springs[:, 1]] - x0[springs[:, 0]], axis=1)
+
+    n = rows * cols
+    pin_idx, h_idx = _fixed_particles(rows, cols, pinned, handle)
+    inv_m = 1.0 / m
+    inv_m[pin_idx] = 0.0
+    if h_idx >= 0:
+        inv_m[h_idx] = 0.0
+
+    incidence, sign = _ell(n, springs)
+    return ClothModel(rows=rows, cols=cols, width=width, height=height, x0=x0, mass=m,
+                      inv_mass=inv_m, springs=springs, rest_length=rest, stiffness=k, damping=nu,
+                      family=family, pinned=pin_idx, handle=h_idx, incidence=incidence,
+                      incidence_sign=sign)
+
+
+def _checked_grid(rows, cols, width, height, density, mass, origin, u_axis, v_axis) -> tuple:
+    """The grid arguments of :func:`build_grid_cloth`, checked: ``(rows, cols, width, height,
+    density, origin, u, v)`` with the density from ``mass`` if that was given."""
     rows = check.integer("rows", rows, 2, 4096)
     cols = check.integer("cols", cols, 2, 4096)
     width = check.positive("width", width)
@@ -183,6 +218,10 @@ def build_grid_cloth(
     v = check.unit_vector("v_axis", v_axis)
     if abs(float(u @ v)) > 1.0 - 1e-9:
         raise ValueError("u_axis and v_axis must not be parallel")
+    return rows, cols, width, height, density, origin, u, v
+
+
+def _check_families(structural, shear, bending) -> None:
     for name, fam in (("structural", structural), ("shear", shear), ("bending", bending)):
         if fam is not None and not isinstance(fam, SpringFamily):
             raise check.ArgumentTypeError(f"{name} must be a SpringFamily or None, got {check.describe(fam)}")
@@ -190,43 +229,35 @@ def build_grid_cloth(
         raise check.ArgumentTypeError("structural must be a SpringFamily (not None): a cloth without "
                                       "structural springs falls apart")
 
-    hx, hy = width / (cols - 1), height / (rows - 1)
-    r_idx, c_idx = np.divmod(np.arange(rows * cols), cols)
-    x0 = origin + np.outer(c_idx * hx, u) + np.outer(r_idx * hy, v)
 
-    # Lumped (Voronoi-area) masses: an edge particle represents half a cell, a corner a quarter.
-    wc = np.where((c_idx == 0) | (c_idx == cols - 1), 0.5, 1.0)
-    wr = np.where((r_idx == 0) | (r_idx == rows - 1), 0.5, 1.0)
-    m = density * hx * hy * wc * wr
-
-    def pid(r, c):
-        return r * cols + c
-
+def _grid_springs(rows: int, cols: int, shear: bool, bending: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Particle pairs (S, 2) of the grid's springs and their family codes (S,): 0 structural
+    (along rows, then columns), 1 shear (both diagonals), 2 bending (distance 2 along rows, then
+    columns); particle ``(r, c)`` is ``r·cols + c``."""
     pairs, fam_code = [], []
 
-    def add(family_idx, pr, pc, qr, qc):
+    def add(family_idx, dr, dc):  # every particle (r, c) joined to (r + dr, c + dc) inside the grid
         rr, cc = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
-        ok = (rr + qr - pr < rows) & (cc + qc - pc < cols) & (cc + qc - pc >= 0)
-        a = pid(rr[ok], cc[ok])
-        b = pid(rr[ok] + qr - pr, cc[ok] + qc - pc)
+        ok = (rr + dr < rows) & (cc + dc < cols) & (cc + dc >= 0)
+        a = rr[ok] * cols + cc[ok]
+        b = (rr[ok] + dr) * cols + cc[ok] + dc
         pairs.append(np.stack([a, b], axis=1))
         fam_code.append(np.full(a.size, family_idx, dtype=np.int8))
 
-    add(0, 0, 0, 0, 1)   # structural, along rows
-    add(0, 0, 0, 1, 0)   # structural, along columns
-    if shear is not None:
-        add(1, 0, 0, 1, 1)
-        add(1, 0, 0, 1, -1)
-    if bending is not None:
-        add(2, 0, 0, 0, 2)
-        add(2, 0, 0, 2, 0)
-    springs = np.concatenate(pairs).astype(np.int64)
-    family = np.concatenate(fam_code)
-    fams = [structural, shear, bending]
-    k = np.array([fams[f].stiffness if fams[f] is not None else 0.0 for f in range(3)])[family]
-    nu = np.array([fams[f].damping if fams[f] is not None else 0.0 for f in range(3)])[family]
-    rest = np.linalg.norm(x0[springs[:, 1]] - x0[springs[:, 0]], axis=1)
+    add(0, 0, 1)   # structural, along rows
+    add(0, 1, 0)   # structural, along columns
+    if shear:
+        add(1, 1, 1)
+        add(1, 1, -1)
+    if bending:
+        add(2, 0, 2)
+        add(2, 2, 0)
+    return np.concatenate(pairs).astype(np.int64), np.concatenate(fam_code)
 
+
+def _fixed_particles(rows: int, cols: int, pinned, handle) -> tuple[np.ndarray, int]:
+    """Indices of the pinned particles (sorted, unique) and of the handle (-1 for none), from
+    indices or corner names."""
     corners = {"top_left": 0, "top_right": cols - 1, "bottom_left": (rows - 1) * cols,
                "bottom_right": rows * cols - 1}
     n = rows * cols
@@ -248,16 +279,7 @@ def build_grid_cloth(
     h_idx = -1 if handle is None else resolve("handle", handle)
     if h_idx in pin_idx:
         raise ValueError(f"handle {handle!r} must not also be pinned")
-    inv_m = 1.0 / m
-    inv_m[pin_idx] = 0.0
-    if h_idx >= 0:
-        inv_m[h_idx] = 0.0
-
-    incidence, sign = _ell(n, springs)
-    return ClothModel(rows=rows, cols=cols, width=width, height=height, x0=x0, mass=m,
-                      inv_mass=inv_m, springs=springs, rest_length=rest, stiffness=k, damping=nu,
-                      family=family, pinned=pin_idx, handle=h_idx, incidence=incidence,
-                      incidence_sign=sign)
+    return pin_idx, h_idx
 
 
 def _ell(n: int, springs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

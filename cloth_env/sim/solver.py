@@ -515,6 +515,11 @@ class Solver:
         return ClothState.from_model(self.model, self.batch)
 
     @property
+    def buffer_bytes(self) -> int | None:
+        """Bytes of the grid kernel's buffers for the whole batch (None off the grid path)."""
+        return None if self._grid is None else self._grid.nbytes
+
+    @property
     def per_cloth_steps(self) -> bool:
         """Whether :meth:`step` takes per-cloth ``steps`` (batched, on the grid semi-implicit path)."""
         return self._grid is not None and self.batch is not None

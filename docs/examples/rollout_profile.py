@@ -21,7 +21,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
-from cloth_env.bench._report import Run, add_md_argument  # noqa: E402
+from cloth_env.bench.report import Run, add_md_argument  # noqa: E402
 
 PARTS = {  # label → (file suffix, function name) whose cumulative time is the part
     "env step (SB3 VecEnv.step)": ("vec_env/base_vec_env.py", "step"),

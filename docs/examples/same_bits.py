@@ -98,7 +98,7 @@ def main() -> None:
     if a.json:
         print(json.dumps(digests()))
         return
-    from cloth_env.bench._report import Run
+    from cloth_env.bench.report import Run
 
     run = Run("docs/examples/same_bits.py", sys.argv[1:], command="python docs/examples/same_bits.py "
               + " ".join(sys.argv[1:]))

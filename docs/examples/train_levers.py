@@ -22,7 +22,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
-from cloth_env.bench._report import Run, add_md_argument  # noqa: E402
+from cloth_env.bench.report import Run, add_md_argument  # noqa: E402
 
 RECIPE = "ClothDrag-v2-benchmark"
 # label → extra train_ppo flags (the recipe: 16 envs × n_steps 256, batch 1024, 4 epochs, 1 torch thread)

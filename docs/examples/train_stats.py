@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from cloth_env.bench._report import Run, add_md_argument  # noqa: E402
+from cloth_env.bench.report import Run, add_md_argument  # noqa: E402
 
 
 def main() -> None:

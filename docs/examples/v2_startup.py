@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from cloth_env.bench._report import Run, add_md_argument  # noqa: E402
+from cloth_env.bench.report import Run, add_md_argument  # noqa: E402
 
 CHILD = """
 import time

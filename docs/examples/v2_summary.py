@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from cloth_env.bench._report import Run  # noqa: E402
+from cloth_env.bench.report import Run  # noqa: E402
 
 
 def spearman(a, b) -> float:

@@ -2,7 +2,7 @@
 
 Every output file the pages include (``docs/results/*.md``) starts with its provenance: a paragraph
 ``**Command:** ...`` / ``**Run:** ... **Machine:** ... **Software:** ...`` written by
-``cloth_env/bench/_report.py``, or ``**Stored record:** ...`` for records cut from an old revision.
+``cloth_env/bench/report.py``, or ``**Stored record:** ...`` for records cut from an old revision.
 The files keep it (a test checks it is there); on the site this hook wraps that paragraph in the
 same HTML as Material's ``??? info "Provenance"`` admonition (``pymdownx.details``), so the table
 reads first and the command, run, machine and software are one click away.

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerate every measured table the docs include (docs/results/*.md, docs/stability.*).
-# Each file starts with its exact command, UTC date, wall time and machine (cloth_env/bench/_report.py).
+# Each file starts with its exact command, UTC date, wall time and machine (cloth_env/bench/report.py).
 # Usage: bash docs/results/regenerate.sh [NAME ...]   (no NAME: all; names are the case labels below)
 # The long benchmarks run in their short form here (--quick / fewer steps); the pages say which.
 set -euo pipefail
@@ -34,9 +34,9 @@ run baselines  python -m agents.baselines --env-id ClothDrag-v0 --episodes 20 --
 run constant   python -m agents.baselines --env-id ClothDrag-v0 --constant --md $R/baselines_constant.md
 run baselines_v1 python -m agents.baselines --env-id ClothDrag-v1 --episodes 20 --md $R/baselines_v1.md
 run baselines_v1_test python -m agents.baselines --env-id ClothDrag-v1 --variations test --episodes 100 --md $R/baselines_v1_test.md
-run v1_design  python -m cloth_env.bench._report --md $R/v1_design.md -- python docs/examples/v1_design.py
-run variations_cache python -m cloth_env.bench._report --md $R/variations_cache.md -- python docs/examples/variation_cache.py
-run variations_speed python -m cloth_env.bench._report --md $R/variations_throughput.md -- python docs/examples/variation_throughput.py --repeats 5 --steps 100
+run v1_design  python -m cloth_env.bench.report --md $R/v1_design.md -- python docs/examples/v1_design.py
+run variations_cache python -m cloth_env.bench.report --md $R/variations_cache.md -- python docs/examples/variation_cache.py
+run variations_speed python -m cloth_env.bench.report --md $R/variations_throughput.md -- python docs/examples/variation_throughput.py --repeats 5 --steps 100
 run envspeed   python -m agents.baselines --bench --md $R/baselines_bench.md
 run throughput python -m cloth_env.bench.throughput --quick --md $R/throughput.md
 run soak       env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.soak --steps 24000 --seed 3000000 --md $R/soak.md
@@ -61,7 +61,7 @@ run precision  python -m cloth_env.bench.precision --md $R/precision.md
 run cases_fast python -m cloth_env.bench.stability --cases-only --bound spectral --safety 0.9 --integrators semi_implicit verlet rk4 explicit_euler --out /tmp/stab --md $R/stability_cases_fast.md
 run cases_s10  python -m cloth_env.bench.stability --cases-only --bound spectral --safety 1.0 --integrators semi_implicit verlet rk4 explicit_euler --out /tmp/stab --md $R/stability_cases_s10.md
 # Doc examples: the page shows the script (snippet) and this output.
-W="python -m cloth_env.bench._report"
+W="python -m cloth_env.bench.report"
 run stage_cost $W --md $R/stage_cost.md -- python docs/examples/stage_cost.py
 run drape_basins $W --md $R/drape_basins.md -- python docs/examples/drape_basins.py
 run noise_tears $W --md $R/noise_tears.md -- python docs/examples/noise_tears.py

@@ -15,7 +15,8 @@ import pytest
 from agents import train_rllib
 
 ROOT = Path(__file__).resolve().parents[2]
-TINY = ["--env-kwargs", "rows=6", "cols=6", "max_force=4.5", "max_episode_steps=32"]
+# ClothDrag-v0 (its rllib_ppo.yml entry) on a 6 x 6 cloth, 32-step episodes
+TINY = ["--env", "ClothDrag-v0", "--env-kwargs", "rows=6", "cols=6", "max_force=4.5", "max_episode_steps=32"]
 SMALL_PPO = ["--params", "train_batch_size_per_learner=128", "minibatch_size=64", "num_epochs=1"]
 
 
@@ -31,7 +32,7 @@ def test_help():
     (["--envs-per-runner", "0", "--iterations", "1"], "--envs-per-runner must be >= 1"),
     (["--iterations", "0"], "--iterations must be >= 1"),
     (["--time-limit", "-2"], "--time-limit must be > 0"),
-    ([], "give a stopping rule"),
+    (["--env", "ClothDrag-v0"], "give a stopping rule"),
     (["--env", "NoSuchEnv-v0", "--iterations", "1"], "not a registered Gymnasium env id"),
     (["--restore", "a", "--evaluate", "b"], "--restore or --evaluate, not both"),
 ])

@@ -111,7 +111,7 @@ def test_aggregate_ranks_grid_points_and_skips_failures():
 def test_local_sweep_reports_trials_marks_failures_and_evaluates_reproducibly(tmp_path):
     # batch_size=1 makes SB3's PPO constructor fail inside the trial (a failure the driver cannot
     # foresee): the sweep must still collect the good trials, mark the others and exit 1.
-    argv = ["--seeds", "0", "1", "--grid", "batch_size=64,1", "--env-kwargs", *TINY, "--total-timesteps", "128", "--n-envs", "2",
+    argv = ["--seeds", "0", "1", "--grid", "batch_size=64,1", "--env", "ClothDrag-v0", "--env-kwargs", *TINY, "--total-timesteps", "128", "--n-envs", "2",
             "--params", "n_steps=64", "n_epochs=2", "--eval-freq", "0", "--save-freq", "0", "--episodes", "2",
             "--name", "tiny", "--out-dir", str(tmp_path), "--max-concurrent", "2", "--verbose", "0"]
     proc = subprocess.run([sys.executable, "-m", "agents.sweep", *argv], cwd=ROOT, capture_output=True, text=True,

@@ -469,6 +469,13 @@ class GridLayout:
             return None  # two springs in one slot
         return cls(model, batch or 1, slot_dir, slot_idx, dtype)
 
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the buffers: material, masses, alive and slot weights, the state copies and the
+        rest lengths."""
+        arrays = (self.mass, self.inv_mass, self._alive, self._g, self._k, self._nu, *self._bufs)
+        return sum(a.nbytes for a in arrays) + len(self.rest) * self.rest[0].nbytes
+
     def set_material(self, rows: np.ndarray, k: np.ndarray, nu: np.ndarray, mass: np.ndarray,
                      inv_mass: np.ndarray) -> None:
         """Material of cloths ``rows``: per spring ``k, nu`` of shape ``(len(rows), n_springs)`` in

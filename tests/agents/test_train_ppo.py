@@ -1,11 +1,10 @@
-"""Training scripts (agents/): hyperparameter file, command lines, train → save → reload → evaluate."""
+"""The SB3 trainer (agents/train_ppo.py): the settings it resolves from ppo.yml, recipes and flags, and
+train → save → resume / fine-tune."""
 
 from __future__ import annotations
 
+import glob
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,27 +12,8 @@ import pytest
 
 from stable_baselines3 import PPO
 
-from agents import common, evaluate, plot_curves, reward_audit, train_ppo
-
-ROOT = Path(__file__).resolve().parents[2]
-SCRIPTS = ("train_ppo", "evaluate", "enjoy", "plot_curves", "reward_audit")
-TINY = {"rows": 6, "cols": 6, "max_force": None}  # small cloth: fast steps (its scripted target tears at 2.2 N)
-
-
-def _run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=120)
-
-
-def test_help_of_each_script_both_ways():
-    procs = [subprocess.Popen([sys.executable, *cmd, "--help"], cwd="/", stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True)
-             for cmd in ([str(ROOT / "agents" / f"{s}.py")] for s in SCRIPTS)]
-    procs.append(subprocess.Popen([sys.executable, "-m", "agents.train_ppo", "--help"], cwd=ROOT,
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
-    for p in procs:
-        out, err = p.communicate(timeout=120)
-        assert p.returncode == 0, err
-        assert out.startswith("usage: python -m agents."), out[:200]
+from agents import common, evaluate, train_ppo
+from tests.agents.runs import TINY
 
 
 @pytest.mark.parametrize("env_id", ["ClothDrag-v0", "cloth_env:ClothDrag-v0", "Pendulum-v1"])
@@ -72,44 +52,6 @@ def test_entry_settings_reach_the_envs_and_the_model(env_id, tmp_path):
         assert not eval_norm.training and not eval_norm.norm_reward and eval_norm.norm_obs == train_norm.norm_obs
     finally:
         exp.close()
-
-
-def test_hyperparams_errors_and_schedules(tmp_path):
-    with pytest.raises(ValueError, match="no entry"):
-        common.load_hyperparams("NoSuchEnv-v0")
-    with pytest.raises(ValueError, match="does not exist"):
-        common.load_hyperparams("Pendulum-v1", tmp_path / "missing.yml")
-    script, ppo = common.split_hyperparams({"learning_rate": "lin_1e-3", "normalize": "{'norm_reward': False}",
-                                            "policy_kwargs": "dict(net_arch=[8], activation_fn=nn.Tanh)"})
-    assert ppo["learning_rate"](1.0) == pytest.approx(1e-3) and ppo["learning_rate"](0.5) == pytest.approx(5e-4)
-    assert script["normalize"] == {"norm_reward": False}
-    assert ppo["policy_kwargs"]["net_arch"] == [8]
-    with pytest.raises(ValueError, match="schedule"):
-        common.split_hyperparams({"learning_rate": "exp_1e-3"})
-    with pytest.raises(ValueError, match="policy_kwargs"):
-        common.split_hyperparams({"policy_kwargs": "__import__('os')"})
-
-
-def test_parse_kwargs():
-    assert common.parse_kwargs(['{"rows": 6, "wind": null}']) == {"rows": 6, "wind": None}
-    assert common.parse_kwargs(["rows=6", "max_speed=0.5", "name=abc", "flag=true"]) == {
-        "rows": 6, "max_speed": 0.5, "name": "abc", "flag": True}
-    with pytest.raises(ValueError, match="--env-kwargs"):
-        common.parse_kwargs(["rows"])
-    with pytest.raises(ValueError, match="JSON"):
-        common.parse_kwargs(["{rows: 6}"])
-
-
-def test_vec_auto_picks_the_native_batch_env_for_cloth_ids():
-    assert common.resolve_vec("ClothDrag-v0", "auto") == "native"
-    assert common.resolve_vec("cloth_env:ClothDrag-v0", "auto") == "native"
-    assert common.resolve_vec("Pendulum-v1", "auto") == "subproc"
-    assert common.resolve_vec("ClothDrag-v0", "dummy") == "dummy"
-    venv = common.make_vec_env("cloth_env:ClothDrag-v0", 2, TINY, vec="native")  # the prefixed id too
-    assert venv.num_envs == 2
-    venv.close()
-    with pytest.raises(ValueError, match="not a registered"):
-        common.env_spec("Nope-v9")
 
 
 def test_bad_flags_give_clear_errors(tmp_path):
@@ -170,17 +112,6 @@ def test_schedule_progress_budget_decays_the_learning_rate_to_the_time_limit(tmp
         train_ppo.train(["--env", "Pendulum-v1", "--schedule-progress", "budget", "--log-dir", str(tmp_path)])
 
 
-@pytest.fixture(scope="module")
-def cloth_run(tmp_path_factory):
-    """A tiny ClothDrag run: 2 subprocess envs, 256 steps, with evaluations and checkpoints."""
-    log = tmp_path_factory.mktemp("runs")
-    run = train_ppo.train(["--env", "ClothDrag-v0", "--env-kwargs", json.dumps(TINY), "--n-envs", "2", "--vec", "subproc",
-                           "--total-timesteps", "256", "--params", "n_steps=64", "batch_size=64", "n_epochs=2",
-                           "--eval-freq", "128", "--eval-episodes", "2", "--save-freq", "128",
-                           "--log-dir", str(log), "--run-name", "tiny", "--no-progress-bar"])
-    return run
-
-
 def test_train_writes_a_complete_run(cloth_run):
     names = {p.name for p in cloth_run.iterdir()}
     assert {"model.zip", "vecnormalize.pkl", "best_model.zip", "evaluations.npz", "args.json", "config.yml",
@@ -193,75 +124,6 @@ def test_train_writes_a_complete_run(cloth_run):
         assert d["timesteps"].tolist() == [128, 256]
         assert d["drape_score"].shape == (2, 2) and np.isfinite(d["drape_score"]).all()
     assert len(list((cloth_run / "checkpoints").glob("rl_model_vecnormalize_*_steps.pkl"))) == 2
-
-
-def test_evaluate_uses_vecnormalize_and_repeats_exactly(cloth_run, tmp_path):
-    model, stats = common.model_and_stats(cloth_run)
-    assert stats is not None and stats.name == "vecnormalize.pkl"
-    norm = common.load_obs_normalizer(stats, "ClothDrag-v0", TINY)
-    assert norm.obs_rms.count > 100 and not norm.training  # trained statistics, frozen
-    # They are the training env's at the end of training: the checkpoint of the last step saved the same.
-    import pickle
-
-    import gymnasium as gym
-
-    with open(cloth_run / "checkpoints" / "rl_model_vecnormalize_256_steps.pkl", "rb") as f:
-        last = pickle.load(f)
-    for key in ("mean", "var", "count"):
-        assert np.array_equal(getattr(norm.obs_rms, key), getattr(last.obs_rms, key)), key
-    policy = evaluate.ppo_policy(model, stats, "ClothDrag-v0", TINY)  # what evaluate plays: obs normalised by them
-    obs, _ = gym.make("ClothDrag-v0", **TINY).reset(seed=3)
-    want = PPO.load(model, device="cpu").predict(last.normalize_obs(obs), deterministic=True)[0]
-    assert np.array_equal(policy(obs), want) and not np.array_equal(
-        policy(obs), PPO.load(model, device="cpu").predict(obs, deterministic=True)[0])
-    argv = [str(cloth_run), "--episodes", "2", "--seed", "5", "--baselines", "random", "scripted"]
-    first = evaluate.evaluate([*argv, "--markdown", str(tmp_path / "t.md"), "--json", str(tmp_path / "r.json")])
-    second = evaluate.evaluate(argv)
-    assert first["policies"] == second["policies"]
-    ppo = first["policies"]["PPO tiny"]["summary"]
-    assert ppo["episodes"] == 2 and {"return", "drape_score", "is_success", "torn"} <= set(ppo)
-    assert set(first["policies"]) == {"PPO tiny", "random", "scripted"}
-    assert "| PPO tiny | 2 |" in (tmp_path / "t.md").read_text()
-    reused = evaluate.evaluate([*argv, "--reuse", str(tmp_path / "r.json")])  # baselines from the file
-    assert json.loads(json.dumps(reused["policies"])) == json.loads((tmp_path / "r.json").read_text())["policies"]
-    with pytest.raises(ValueError, match="other seeds"):
-        evaluate.evaluate([*argv, "--seed", "6", "--reuse", str(tmp_path / "r.json")])
-    # --env-kwargs with a run replaces its arguments, but not what the policy observes
-    other = evaluate.evaluate([str(cloth_run), "--episodes", "1", "--baselines", "--env-kwargs", "substep_safety=0.4"])
-    assert other["env_kwargs"] == {**TINY, "substep_safety": 0.4}
-    with pytest.raises(ValueError, match="--env-kwargs .*observation"):
-        evaluate.evaluate([str(cloth_run), "--episodes", "1", "--baselines", "--env-kwargs", "observe_velocities=true"])
-
-
-def test_evaluate_reads_an_rl_zoo_run_folder(cloth_run, tmp_path):
-    """The layout rl_zoo3.train writes (its yml files are dumped OrderedDicts): the same policy
-    evaluates to the same results as the train_ppo run it was copied from."""
-    import shutil
-    from collections import OrderedDict
-
-    import yaml
-
-    zoo = tmp_path / "ppo" / "ClothDrag-v0_1"
-    (zoo / "ClothDrag-v0").mkdir(parents=True)
-    shutil.copy(cloth_run / "model.zip", zoo / "ClothDrag-v0.zip")
-    shutil.copy(cloth_run / "vecnormalize.pkl", zoo / "ClothDrag-v0" / "vecnormalize.pkl")
-    with open(zoo / "ClothDrag-v0" / "args.yml", "w") as f:
-        yaml.dump(OrderedDict([("algo", "ppo"), ("env", "ClothDrag-v0"), ("env_kwargs", TINY), ("seed", 0)]), f)
-    with open(zoo / "ClothDrag-v0" / "config.yml", "w") as f:
-        yaml.dump(OrderedDict([("n_envs", 2), ("normalize", "True")]), f)
-    assert "python/object/apply:collections.OrderedDict" in (zoo / "ClothDrag-v0" / "args.yml").read_text()
-
-    assert common.resolve_run(zoo) == zoo and common.resolve_run(zoo / "ClothDrag-v0.zip") == zoo
-    args = common.read_run_args(zoo)
-    assert args["env"] == "ClothDrag-v0" and args["env_kwargs"] == TINY and args["zoo"]
-    model, stats = common.model_and_stats(zoo)
-    assert model.name == "ClothDrag-v0.zip" and stats == zoo / "ClothDrag-v0" / "vecnormalize.pkl"
-    argv = ["--episodes", "2", "--seed", "5", "--baselines"]
-    ours = evaluate.evaluate([str(cloth_run), *argv])["policies"]["PPO tiny"]["episodes"]
-    theirs = evaluate.evaluate([str(zoo), *argv])["policies"]["PPO ClothDrag-v0_1"]["episodes"]
-    assert theirs == ours
-    with pytest.raises(ValueError, match="has no best model"):
-        common.model_and_stats(zoo, "best")
 
 
 def test_resume_continues_the_run_and_its_curve(cloth_run, tmp_path):
@@ -310,60 +172,6 @@ def test_init_from_fine_tunes_with_another_reward(cloth_run, tmp_path):
         train_ppo.train([*argv, "--run-name", "bad", "--env-kwargs", json.dumps({**TINY, "horizon": 10, "observe_time": True})])
     with pytest.raises(ValueError, match="exclude each other"):
         train_ppo.train(["--resume", str(cloth_run), "--init-from", str(cloth_run)])
-
-
-def test_plot_curves_and_enjoy(cloth_run, tmp_path):
-    out = tmp_path / "curve.png"
-    assert plot_curves.main([str(cloth_run), str(cloth_run), "--out", str(out)]) == 0
-    assert out.stat().st_size > 1000
-    t, mean, std = plot_curves.aggregate([plot_curves.load_curve(cloth_run, "drape_score")] * 2)
-    assert t.tolist() == [128, 256] and np.all(std == 0)
-    gif = tmp_path / "p.gif"
-    proc = _run("-m", "agents.enjoy", str(cloth_run), "--out", str(gif), "--every", "10")
-    assert proc.returncode == 0, proc.stderr
-    import imageio.v3 as iio
-
-    frames = iio.imread(gif)
-    assert frames.ndim == 4 and frames.shape[0] >= 2 and frames.std() > 0
-
-
-def test_notebook_runs_with_a_tiny_budget(tmp_path):
-    nbformat = pytest.importorskip("nbformat")
-    nbclient = pytest.importorskip("nbclient")
-    nb = nbformat.read(ROOT / "notebooks" / "training.ipynb", as_version=4)
-    env = {"CLOTH_NB_ENV_KWARGS": json.dumps(TINY), "CLOTH_NB_TIMESTEPS": "128", "CLOTH_NB_N_ENVS": "1",
-           "CLOTH_NB_EPISODES": "1", "CLOTH_NB_LOG_DIR": str(tmp_path)}
-    old = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)  # the kernel inherits the environment
-    try:
-        nbclient.NotebookClient(nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(ROOT)}}).execute()
-    finally:
-        for k, v in old.items():
-            os.environ.pop(k) if v is None else os.environ.__setitem__(k, v)
-    assert (tmp_path / "notebook" / "model.zip").is_file()
-    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
-    assert not [o for o in outputs if o.get("output_type") == "error"]
-    assert any("image/png" in o.get("data", {}) for o in outputs)
-
-
-def test_reward_audit_rescoring_matches_the_env_rewards(cloth_run):
-    """The audit re-scores recorded steps; for each mode that must equal what the env pays."""
-    import gymnasium as gym
-
-    rows = reward_audit.audit([str(cloth_run), "--baselines", "scripted", "--episodes", "1",
-                               "--gammas", "1", "0.9"])
-    assert set(rows) == {"PPO tiny", "scripted"}
-    scripted = rows["scripted"]
-    for mode in ("score", "log", "log_progress"):
-        env = gym.make("ClothDrag-v0", **TINY, reward_mode=mode)
-        (ep,) = evaluate.run_episodes(env, evaluate.baseline_policies(["scripted"])["scripted"], [1000])
-        assert scripted[f"{mode} γ=1"] == pytest.approx(ep["return"], rel=1e-9, abs=1e-12), mode
-        assert scripted[f"{mode} γ=0.9"] != pytest.approx(ep["return"]), mode  # the discount is applied
-    assert scripted["final drape score"] == pytest.approx(ep["drape_score"])
-    with pytest.raises(ValueError, match="--modes"):
-        reward_audit.audit(["--modes", "final"])
-    with pytest.raises(ValueError, match="--gammas"):
-        reward_audit.audit(["--gammas", "0"])
 
 
 def test_no_flag_training_is_the_benchmark_recipe(tmp_path):
@@ -450,14 +258,29 @@ def test_entries_share_blocks_and_every_recipe_resolves(tmp_path):
                 assert not run, f"{path}:{name}: run keys {sorted(run)} in a zoo entry"
                 continue
             assert run.get("env") in gym.registry, f"{path}:{name}: a recipe names its registered env id"
-            exp = train_ppo.make_experiment(["--recipe", name, "--log-dir", str(tmp_path)])
+            argv = ["--recipe", name, "--log-dir", str(tmp_path)]
+            if run.get("teacher") and not glob.glob(run["teacher"]):
+                # the planner's episodes are made, not shipped: a missing teacher names the command
+                with pytest.raises(ValueError, match="agents.planner --variations train"):
+                    train_ppo.make_experiment(argv)
+                argv += ["--teacher", str(_planner_file(tmp_path / "teacher"))]
+            exp = train_ppo.make_experiment(argv)
             assert exp.conf == path and exp.env_id == run["env"] and exp.recipe["name"] == name
             assert exp.env_kwargs == run.get("env_kwargs", {})
             recipes.append(name)
     assert RESDZ in recipes and "ClothDrag-v1-depth" in recipes
     assert common.load_hyperparams("ClothDrag-v1") == common.load_hyperparams("ClothDrag-v0")
     assert "ClothDrag-v1:\n  <<: *" in common.DEFAULT_HYPERPARAMS.read_text()
-    assert not list(tmp_path.iterdir())
+    assert [p.name for p in tmp_path.iterdir()] in ([], ["teacher"])
+
+
+def _planner_file(folder: Path) -> Path:
+    """A well-formed one-episode ``agents.planner --out`` file (not replayed: the recipe test builds nothing)."""
+    folder.mkdir(exist_ok=True)
+    path = folder / "train_000.npz"
+    np.savez(path, actions=np.zeros((1, 150, 3)), drape_score=np.array([0.5]), torn=np.array([False]),
+             seeds=np.array([5000]), variations=np.array([0]), config=np.array([24, 5, 4, 150]))
+    return path
 
 
 def _tiny_recipe(path: Path) -> Path:

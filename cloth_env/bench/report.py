@@ -208,15 +208,15 @@ def add_md_argument(parser) -> None:
     """``--md PATH`` with the shared help text."""
     parser.add_argument("--md", metavar="PATH", default=None,
                         help="also write the output as Markdown to PATH, headed by the command line, "
-                             "UTC date, wall time, machine and software versions (cloth_env.bench._report)")
+                             "UTC date, wall time, machine and software versions (cloth_env.bench.report)")
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m cloth_env.bench._report --md PATH [--code] -- COMMAND ...``: run COMMAND, print its
+    """``python -m cloth_env.bench.report --md PATH [--code] -- COMMAND ...``: run COMMAND, print its
     output, and write it to PATH headed by COMMAND, date and machine (for scripts without ``--md``)."""
     import argparse
 
-    p = argparse.ArgumentParser(prog="python -m cloth_env.bench._report", description=main.__doc__)
+    p = argparse.ArgumentParser(prog="python -m cloth_env.bench.report", description=main.__doc__)
     p.add_argument("--md", required=True, metavar="PATH")
     p.add_argument("--code", action="store_true", help="put the output in a fenced text block")
     p.add_argument("command", nargs=argparse.REMAINDER, help="-- then the command to run")
