@@ -266,8 +266,9 @@ class Experiment:
             _check_int(f"--{flag.replace('_', '-')}", getattr(args, flag), 1)
         for flag in ("eval_freq", "save_freq"):
             _check_int(f"--{flag.replace('_', '-')}", getattr(args, flag), 0)
-        if args.time_limit is not None:
-            _check_flag("--time-limit", "time_limit", args.time_limit)
+        for key in ("time_limit", "teacher_copies", "teacher_noise", "bc_epochs", "bc_weight", "bc_decay"):
+            if getattr(args, key) is not None:  # given on the command line (else a recipe's, checked below)
+                _check_flag(f"--{key.replace('_', '-')}", key, getattr(args, key))
         if args.resume and args.init_from:
             raise ValueError("--resume and --init-from exclude each other (continue a run, or start one from it)")
         self.env = self.eval_env = self.train_eval_env = self.model = None

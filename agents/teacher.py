@@ -267,3 +267,59 @@ def fit_policy(policy, x: np.ndarray, y_action: np.ndarray, y_value: np.ndarray,
             tot_v += loss_v.item() * len(b)
         losses.append((tot_a / len(x), tot_v / len(x)))
     return losses
+
+
+def tolerance(files, episodes: int, copies: int, noises, n_envs: int = 64, seed: int = 0) -> list[dict]:
+    """How far can a policy stray from the planner's paths before the cloth tears? The first
+    ``episodes`` planner episodes of ``files``, each replayed ``copies`` times per std in ``noises``
+    (m) with smooth noise on the handle, sent back towards the planner's path (the DART replays of
+    :func:`planner_residuals`); a replay that ends before the horizon tore (or went unstable)."""
+    data = load_planner(expand(files))
+    n = check.integer("--episodes", episodes, 1, int(data["seeds"].size))
+    check.integer("--copies", copies, 1, 64)
+    noises = [check.in_range("--noise", float(s), 0.0, 0.5) for s in noises]
+    per_file = ("config", "files")
+    data = {k: v if k in per_file else v[:n] for k, v in data.items()}
+    kwargs = {"variations": "train", "obs_frame": "sphere", "action_base": "scripted", "residual_scale": 0.3}
+    horizon, rows = data["actions"].shape[1], []
+    for s in noises:
+        rec = planner_residuals("ClothDrag-v2", kwargs, data, n_envs=n_envs, progress=False, copies=copies,
+                                noise=s, seed=seed)
+        length = np.bincount(rec["replay"], minlength=n * (copies + 1))
+        rows.append({"noise_m": s, "torn": int((length[n:] < horizon).sum()), "replays": n * copies,
+                     "exact_torn": int((length[:n] < horizon).sum()), "exact": n})
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m agents.teacher tolerance``: :func:`tolerance` as a table."""
+    import argparse
+
+    from cloth_env.bench.report import Run, add_md_argument
+
+    p = argparse.ArgumentParser(prog="python -m agents.teacher", description=tolerance.__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    t = sub.add_parser("tolerance", help="tears of the planner's paths under smooth deviations")
+    t.add_argument("--planner", nargs="+", default=["runs/planner_train/train_*.npz"], help="planner files or globs")
+    t.add_argument("--episodes", type=int, default=40, help="the first N planner episodes")
+    t.add_argument("--copies", type=int, default=4, help="noisy replays per episode and noise level")
+    t.add_argument("--noise", type=float, nargs="+", default=[0.005, 0.01, 0.02], help="smooth noise std (m)")
+    add_md_argument(t)
+    args = p.parse_args(argv)
+    report = Run("agents.teacher", argv).tee()
+    rows = tolerance(args.planner, args.episodes, args.copies, args.noise)
+    print(f"ClothDrag-v2 + action_base='scripted', residual_scale=0.3; the first {args.episodes} planner episodes "
+          f"(training scenes), {args.copies} replays each with low-pass noise (α = 0.98) on the handle, labelled "
+          f"back to the planner's path\n")
+    print("| smooth noise std (cm) | noisy replays torn | noise-free replays torn |\n|---|---|---|")
+    for r in rows:
+        print(f"| {r['noise_m'] * 100:.1f} | {r['torn']}/{r['replays']} ({r['torn'] / r['replays']:.0%}) | "
+              f"{r['exact_torn']}/{r['exact']} |")
+    report.finish(args.md)
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
