@@ -9,10 +9,15 @@ env-steps/s. The sweep directory ``<out-dir>/<name>/`` then holds one Tune trial
 point, mean ± std over the seeds, sorted by mean drape score. A failed trial is marked in the table and
 makes the command exit with status 1.
 
+With no ``--env`` and no ``--recipe`` the trials train ``agents.train_ppo``'s default, v2's benchmark
+recipe (``common.TRAIN_RECIPE``: its training scenes, budget, evaluation and held-out settings), and
+the final evaluation plays the recipe's evaluation scenes (``eval_env_kwargs``' variation set).
+
 Examples::
 
-    python -m agents.sweep --seeds 0 1 2 --grid learning_rate=3e-4,lin_3e-4 gamma=0.98,0.99 \\
-        --total-timesteps 50000 --env-kwargs max_handle_speed=0.5 --episodes 20 --name my_sweep
+    python -m agents.sweep --seeds 0 1 2 --grid learning_rate=1e-4,3e-5 --episodes 20 --name v2_lr
+    python -m agents.sweep --env ClothDrag-v1 --seeds 0 1 2 --grid learning_rate=3e-4,lin_3e-4 gamma=0.98,0.99 \\
+        --total-timesteps 50000 --episodes 20 --name my_sweep
     python -m agents.sweep --seeds 0 1 --grid n_steps=256,512 --vec native --n-envs 4 --cpus-per-trial 1
     python -m agents.sweep --address auto --seeds 0 1 2 3 --grid ent_coef=0,0.01 --out-dir /nfs/sweeps
 
@@ -77,10 +82,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "the hyperparameter file's values")
     p.add_argument("--params", nargs="+", default=None, metavar="KW",
                    help="fixed hyperparameter overrides of every trial, key=value (as train_ppo --params)")
-    p.add_argument("--env", default=common.DEFAULT_ENV_ID, help="registered cloth env id")
+    p.add_argument("--env", default=None,
+                   help="registered cloth env id, trained with its entry of --conf (default: the recipe's)")
+    p.add_argument("--recipe", default=None, metavar="NAME",
+                   help=f"named recipe of agents/hyperparams/ppo*.yml that every trial trains (train_ppo --recipe; "
+                        f"default with no --env: {common.TRAIN_RECIPE})")
     p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KW",
-                   help="env constructor arguments: a JSON object or key=value pairs")
-    p.add_argument("--conf", default=str(common.DEFAULT_HYPERPARAMS), help="hyperparameter yml")
+                   help="env constructor arguments: a JSON object or key=value pairs (with a recipe: added to its)")
+    p.add_argument("--conf", default=None,
+                   help="hyperparameter yml (default: agents/hyperparams/ppo.yml; with a recipe, the ppo*.yml file "
+                        "that has it)")
     p.add_argument("--total-timesteps", type=int, default=None,
                    help="env steps per trial (default: n_timesteps of the hyperparameter entry)")
     p.add_argument("--n-envs", type=int, default=None, help="envs per trial (default: from the yml)")
@@ -194,10 +205,30 @@ def _check_args(args) -> None:
     local_cpus = args.num_cpus or os.cpu_count() or 1
     if args.address is None and args.cpus_per_trial > local_cpus:  # Tune would wait forever for the CPUs
         raise ValueError(f"--cpus-per-trial must be <= the local instance's {local_cpus} CPUs, got {args.cpus_per_trial}")
-    if not common.is_cloth_env(args.env):
-        raise ValueError(f"--env must be a registered cloth_env id (the sweep ranks by drape score), got {args.env!r}")
     if args.name is not None and (not args.name or Path(args.name).name != args.name or args.name in (".", "..")):
         raise ValueError(f"--name must be a plain directory name (no '/'), got {args.name!r}")
+
+
+def resolve_target(args) -> dict[str, Any]:
+    """What every trial trains: ``{"recipe", "conf", "env", "env_kwargs", "eval_split"}``, from
+    ``--recipe`` (default with no ``--env``: ``common.TRAIN_RECIPE``) or ``--env`` with its entry;
+    ``eval_split`` is the recipe's evaluation variation set (None: the training env, seeded episodes)."""
+    recipe = args.recipe or (None if args.env else common.TRAIN_RECIPE)
+    extra = common.parse_kwargs(args.env_kwargs)
+    if recipe is None:
+        conf, run = Path(args.conf or common.DEFAULT_HYPERPARAMS).resolve(), {}
+    else:
+        conf = common.find_entry(recipe, args.conf).resolve()
+        run, _ = common.split_recipe(common.load_hyperparams(recipe, conf), f"{conf}:{recipe}")
+        if not (args.env or run.get("env")):
+            raise ValueError(f"--recipe {recipe}: the entry names no env; give --env")
+    if not conf.is_file():
+        raise ValueError(f"--conf: hyperparameter file {str(conf)!r} does not exist")
+    env_id = args.env or run["env"]
+    if not common.is_cloth_env(env_id):
+        raise ValueError(f"--env must be a registered cloth_env id (the sweep ranks by drape score), got {env_id!r}")
+    return {"recipe": recipe, "conf": str(conf), "env": env_id, "env_kwargs": {**run.get("env_kwargs", {}), **extra},
+            "eval_split": run.get("eval_env_kwargs", {}).get("variations")}
 
 
 def _check_env(env_id: str, env_kwargs: dict[str, Any]) -> None:
@@ -223,8 +254,10 @@ def _trial(config: dict[str, Any], settings: dict[str, Any]) -> None:
     # runtime_env); files written there are synced into the trial directory under --out-dir at the end.
     argv = ["--env", s["env"], "--conf", s["conf"], "--seed", str(config["seed"]), "--vec", s["vec"],
             "--log-dir", os.getcwd(), "--run-name", RUN_DIR, "--no-progress-bar"]
-    if s["env_kwargs"]:
-        argv += ["--env-kwargs", json.dumps(s["env_kwargs"])]
+    if s["recipe"]:
+        argv += ["--recipe", s["recipe"]]
+    if s["env_kwargs_flag"]:
+        argv += ["--env-kwargs", json.dumps(s["env_kwargs_flag"])]
     params = [*s["params"], *(f"{k}={v}" for k, v in _point(config).items())]
     if params:
         argv += ["--params", *params]
@@ -235,7 +268,8 @@ def _trial(config: dict[str, Any], settings: dict[str, Any]) -> None:
     run = train_ppo.train(argv)
 
     t0 = time.perf_counter()
-    result = evaluate.evaluate([str(run), "--episodes", str(s["episodes"]), "--seed", str(s["eval_seed"]),
+    scenes = ["--variations", s["eval_split"]] if s["eval_split"] else []
+    result = evaluate.evaluate([str(run), "--episodes", str(s["episodes"]), "--seed", str(s["eval_seed"]), *scenes,
                                 "--baselines", "--json", str(run / EVAL_FILE)])
     eval_s = time.perf_counter() - t0
     summary = next(iter(result["policies"].values()))["summary"]
@@ -372,30 +406,29 @@ def _write_csv(rows: list[dict[str, Any]], keys: list[str], path: Path) -> None:
 
 
 # -- driver ----------------------------------------------------------------------------------------
-def sweep(argv: list[str] | None = None) -> dict[str, Any]:
-    """Run the sweep; returns ``{"rows", "grid_points", "files", "failed", ...}`` (also written as JSON)."""
-    args = build_parser().parse_args(argv)
+def _settings(args) -> tuple[dict[str, Any], dict[str, list[str]], Path]:
+    """``(settings shared by the trials, grid, sweep directory)``, every flag checked before Ray starts."""
     _check_args(args)
     grid = parse_grid(args.grid)
     fixed = common.parse_kwargs(args.params, "--params")
     check_hyperparams(grid, fixed, n_envs_flag=args.n_envs is not None)
-    env_kwargs = common.parse_kwargs(args.env_kwargs)
-    _check_env(args.env, env_kwargs)
+    target = resolve_target(args)
+    _check_env(target["env"], target["env_kwargs"])
     name = args.name or f"sweep_{datetime.now().strftime('%Y%m%d-%H%M%S')}"
-    out_dir = Path(args.out_dir).resolve()
-    sweep_dir = out_dir / name
+    sweep_dir = Path(args.out_dir).resolve() / name
     if sweep_dir.exists() and any(sweep_dir.iterdir()):
         raise ValueError(f"sweep directory {str(sweep_dir)!r} already exists and is not empty; pick another --name")
-    conf = Path(args.conf).resolve()
-    if not conf.is_file():
-        raise ValueError(f"--conf: hyperparameter file {str(conf)!r} does not exist")
-    points = grid_points(grid)
-    settings = {"env": args.env, "env_kwargs": env_kwargs, "conf": str(conf), "vec": args.vec,
+    settings = {**target, "env_kwargs_flag": common.parse_kwargs(args.env_kwargs), "vec": args.vec,
                 "params": [f"{k}={json.dumps(v)}" for k, v in fixed.items()],  # train_ppo parses JSON back
                 "total_timesteps": args.total_timesteps, "n_envs": args.n_envs, "time_limit": args.time_limit,
                 "eval_freq": args.eval_freq, "save_freq": args.save_freq, "episodes": args.episodes,
                 "eval_seed": args.eval_seed}
+    return settings, grid, sweep_dir
 
+
+def _fit(args, settings: dict[str, Any], grid: dict[str, list[str]], sweep_dir: Path):
+    """``(Tune's result grid, wall time in s)``: one trial per seed × grid point, on a local instance
+    started (and stopped) here or on ``--address``."""
     import ray
     from ray import tune
 
@@ -408,9 +441,9 @@ def sweep(argv: list[str] | None = None) -> dict[str, Any]:
     else:
         print("note: reusing the Ray instance of this process; its runtime_env must make `agents` importable "
               "and set NUMBA_NUM_THREADS=1", file=sys.stderr)
-    n_trials = len(points) * len(args.seeds)
-    print(f"sweep {name}: {len(args.seeds)} seed(s) × {len(points)} grid point(s) = {n_trials} trials on "
-          f"{ray.cluster_resources().get('CPU', 0):g} CPUs → {sweep_dir}")
+    n_trials = len(grid_points(grid)) * len(args.seeds)
+    print(f"sweep {sweep_dir.name}: {len(args.seeds)} seed(s) × {len(grid_points(grid))} grid point(s) = {n_trials} "
+          f"trials on {ray.cluster_resources().get('CPU', 0):g} CPUs → {sweep_dir}")
     try:
         tuner = tune.Tuner(
             tune.with_resources(tune.with_parameters(_trial, settings=settings), {"cpu": args.cpus_per_trial}),
@@ -420,34 +453,46 @@ def sweep(argv: list[str] | None = None) -> dict[str, Any]:
             # and reloading the Numba kernels (seconds per trial); every trial seeds its own PPO and envs.
             tune_config=tune.TuneConfig(metric="drape_score", mode="max", max_concurrent_trials=args.max_concurrent,
                                         trial_dirname_creator=_trial_dirname, reuse_actors=True),
-            run_config=tune.RunConfig(name=name, storage_path=str(out_dir), verbose=args.verbose,
+            run_config=tune.RunConfig(name=sweep_dir.name, storage_path=str(sweep_dir.parent), verbose=args.verbose,
                                       failure_config=tune.FailureConfig(max_failures=0),
                                       sync_config=tune.SyncConfig(sync_artifacts=True)),
         )
         t0 = time.perf_counter()
         result_grid = tuner.fit()
-        wall = time.perf_counter() - t0
+        return result_grid, time.perf_counter() - t0
     finally:
         if started:
             ray.shutdown()
+
+
+def sweep(argv: list[str] | None = None) -> dict[str, Any]:
+    """Run the sweep; returns ``{"rows", "grid_points", "files", "failed", ...}`` (also written as JSON)."""
+    args = build_parser().parse_args(argv)
+    settings, grid, sweep_dir = _settings(args)
+    name, env_id, env_kwargs = sweep_dir.name, settings["env"], settings["env_kwargs"]
+    result_grid, wall = _fit(args, settings, grid, sweep_dir)
 
     rows = _rows(result_grid, list(grid))
     aggs = aggregate(rows)
     rank = {a["grid_point"]: i for i, a in enumerate(aggs)}
     rows.sort(key=lambda r: (rank[r["grid_point"]], r["seed"]))  # the table's order: best grid point first
     failed = sum(r["status"] != "ok" for r in rows)
+    n_trials = len(rows)
     table = format_table(rows, aggs)
     command = "python -m agents.sweep " + " ".join(sys.argv[1:] if argv is None else argv)
-    header = (f"Sweep `{name}`: PPO on `{args.env}` {json.dumps(env_kwargs) if env_kwargs else '(default scene)'}, "
-              f"{n_trials} trials ({len(args.seeds)} seeds × {len(points)} grid points), final model evaluated on "
-              f"{args.episodes} deterministic episodes (seeds {args.eval_seed}…{args.eval_seed + args.episodes - 1}); "
-              f"drape score per trial: mean ± std over episodes; bold rows: mean ± std over seeds of the trial means. "
-              f"Sweep wall time {wall:.0f} s.")
+    scene = json.dumps(env_kwargs) if env_kwargs else "(default scene)"
+    what = f"recipe `{settings['recipe']}` (`{env_id}` {scene})" if settings["recipe"] else f"`{env_id}` {scene}"
+    evaluated = (f"{args.episodes} deterministic episodes on the {settings['eval_split']} scenes" if settings["eval_split"]
+                 else f"{args.episodes} deterministic episodes")
+    header = (f"Sweep `{name}`: PPO on {what}, {n_trials} trials ({len(args.seeds)} seeds × {len(grid_points(grid))} "
+              f"grid points), final model evaluated on {evaluated} (seeds {args.eval_seed}…"
+              f"{args.eval_seed + args.episodes - 1}); drape score per trial: mean ± std over episodes; bold rows: "
+              f"mean ± std over seeds of the trial means. Sweep wall time {wall:.0f} s.")
     files = {k.split(".")[1]: sweep_dir / k for k in RESULT_FILES}
     sweep_dir.mkdir(parents=True, exist_ok=True)
     files["md"].write_text(f"{header}\n\n{table}\n\nCommand: `{command}`\n")
     _write_csv(rows, list(grid), files["csv"])
-    plot(rows, aggs, files["png"], f"{name}: {args.env} {json.dumps(env_kwargs) if env_kwargs else ''}")
+    plot(rows, aggs, files["png"], f"{name}: {settings['recipe'] or env_id} {json.dumps(env_kwargs) if env_kwargs else ''}")
     out = {"name": name, "command": command, "settings": settings, "seeds": args.seeds, "grid": grid,
            "wall_time_s": round(wall, 1), "failed": failed, "rows": rows, "grid_points": aggs,
            "files": {k: str(v) for k, v in files.items()}}

@@ -357,11 +357,13 @@ def _setup_run(args) -> tuple[Path, dict[str, Any]]:
         settings["total_timesteps"] = args.total_timesteps or settings.get("total_timesteps")
         return run, settings
     name = args.recipe or (None if args.env else DEFAULT_RECIPE)
+    if args.env:
+        common.env_spec(_ray_env_id(args.env))  # unknown ids fail here, not inside a Ray actor
     recipe, entry = load_recipe(name or _ray_env_id(args.env), args.conf, args.params)
     if not (args.env or recipe.get("env")):
         raise ValueError(f"--recipe {name}: the entry names no env; give --env")
     env_id = _ray_env_id(args.env or recipe["env"])
-    common.env_spec(env_id)  # unknown ids fail here, not inside a Ray actor
+    common.env_spec(env_id)
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     run = Path(args.log_dir) / (args.run_name or f"rllib_{name or env_id.split(':')[-1]}_s{args.seed}_{stamp}")
     if (run / common.ARGS_FILE).exists():

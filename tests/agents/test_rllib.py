@@ -49,10 +49,36 @@ def test_entry_and_params(tmp_path):
     assert entry["model"]["fcnet_hiddens"] == [256, 256]
     bad = tmp_path / "bad.yml"
     bad.write_text("ClothDrag-v0:\n  trainig: {lr: 1}\n")
-    with pytest.raises(ValueError, match="only 'training' and 'model'"):
+    with pytest.raises(ValueError, match="only 'training', 'model' and the recipe keys"):
         train_rllib.load_entry("ClothDrag-v0", bad, None)
+    for text, match in (("heldout: tests", "heldout must be one of"), ("total_timesteps: 0.5", "total_timesteps must be"),
+                        ("env_kwargs: [1]", "env_kwargs must be a mapping"), ("env: 3", "env must be an env id")):
+        bad.write_text(f"R:\n  {text}\n")
+        with pytest.raises(ValueError, match=match):
+            train_rllib.load_recipe("R", bad, None)
     assert train_rllib.vectorize_mode("cloth_env:ClothDrag-v0", "auto") == "vector_entry_point"
     assert train_rllib.vectorize_mode("Pendulum-v1", "auto") == "sync"
+
+
+def test_default_is_v2_benchmark_recipe(tmp_path):
+    # No --env: the rllib_ppo.yml entry named as train_ppo's default recipe, the same task and protocol.
+    from agents import common
+
+    assert train_rllib.DEFAULT_RECIPE == common.TRAIN_RECIPE
+    run, settings = train_rllib._setup_run(train_rllib.build_parser().parse_args(["--log-dir", str(tmp_path)]))
+    sb3 = common.load_hyperparams(common.TRAIN_RECIPE)
+    assert settings["recipe"] == common.TRAIN_RECIPE and settings["env"] == f"cloth_env:{common.DEFAULT_ENV_ID}"
+    assert settings["env_kwargs"] == sb3["env_kwargs"] and settings["eval_env_kwargs"] == sb3["eval_env_kwargs"]
+    assert settings["heldout"] == sb3["heldout"] == "test"
+    assert settings["total_timesteps"] == int(sb3["n_timesteps"]) == 2_000_000
+    assert settings["hyperparams"]["model"]["log_std_init"] == -2.5
+    assert run.name.startswith(f"rllib_{common.TRAIN_RECIPE}_s0_")
+    # --total-timesteps and --env-kwargs win over the recipe's
+    _, settings = train_rllib._setup_run(train_rllib.build_parser().parse_args(
+        ["--log-dir", str(tmp_path), "--total-timesteps", "5000", "--env-kwargs", "rows=8"]))
+    assert settings["total_timesteps"] == 5000 and settings["env_kwargs"] == {**sb3["env_kwargs"], "rows": 8}
+    with pytest.raises(ValueError, match="needs free_log_std"):
+        train_rllib.build_config({**settings, "hyperparams": {"training": {}, "model": {"log_std_init": -1.0}}})
 
 
 def _progress(run: Path) -> list[dict]:

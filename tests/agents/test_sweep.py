@@ -75,6 +75,44 @@ def test_bad_flags_fail_before_ray_starts(argv, match, tmp_path, monkeypatch):
     assert sweep.main(["--out-dir", str(tmp_path), *argv]) == 2
 
 
+def test_default_trains_v2_benchmark_recipe_and_evaluates_on_its_scenes(tmp_path, monkeypatch):
+    # No --env: every trial runs train_ppo's default recipe and is evaluated on its validation scenes.
+    args = sweep.build_parser().parse_args(["--out-dir", str(tmp_path)])
+    target = sweep.resolve_target(args)
+    entry = common.load_hyperparams(common.TRAIN_RECIPE, target["conf"])
+    assert target["recipe"] == common.TRAIN_RECIPE and target["env"] == entry["env"] == common.DEFAULT_ENV_ID
+    assert target["env_kwargs"] == entry["env_kwargs"] and target["eval_split"] == "validation"
+    assert sweep.resolve_target(sweep.build_parser().parse_args(["--env-kwargs", "rows=8"]))["env_kwargs"] == \
+        {**entry["env_kwargs"], "rows": 8}
+    plain = sweep.resolve_target(sweep.build_parser().parse_args(["--env", "ClothDrag-v1"]))
+    assert plain["recipe"] is None and plain["env_kwargs"] == {} and plain["eval_split"] is None
+    assert Path(plain["conf"]) == common.DEFAULT_HYPERPARAMS.resolve()
+
+    # What a trial hands to train_ppo and evaluate (Ray's tune.report stubbed).
+    from agents import train_ppo
+
+    calls, run = {}, tmp_path / sweep.RUN_DIR
+    run.mkdir()
+    (run / common.STATS_FILE).write_text(json.dumps({"timesteps": 1, "wall_time_s": 1.0, "env_steps_per_s": 1.0,
+                                                     "time_limit_reached": False}))
+    summary = {"drape_score": (0.5, 0.1), "is_success": (0.0, 0.0), "torn": (0.0, 0.0), "return": (1.0, 0.0),
+               "episodes": 2}
+    monkeypatch.setattr(train_ppo, "train", lambda argv: calls.setdefault("train", argv) and run)
+    monkeypatch.setattr(evaluate, "evaluate", lambda argv: calls.setdefault("evaluate", argv) and
+                        {"policies": {"PPO run [validation]": {"summary": summary}}})
+    monkeypatch.setitem(sys.modules, "ray.tune", type(sys)("ray.tune"))
+    sys.modules["ray.tune"].report = lambda metrics: calls.setdefault("report", metrics)
+    monkeypatch.chdir(tmp_path)
+    settings = {**target, "env_kwargs_flag": {}, "vec": "dummy", "params": [], "total_timesteps": None,
+                "n_envs": None, "time_limit": None, "eval_freq": None, "save_freq": None, "episodes": 2, "eval_seed": 1000}
+    sweep._trial({"seed": 3}, settings)
+    argv = calls["train"]
+    assert argv[argv.index("--recipe") + 1] == common.TRAIN_RECIPE and "--env-kwargs" not in argv
+    assert argv[argv.index("--seed") + 1] == "3" and "--total-timesteps" not in argv
+    assert calls["evaluate"][calls["evaluate"].index("--variations") + 1] == "validation"
+    assert calls["report"]["drape_score"] == 0.5
+
+
 def test_argparse_rejects_empty_seeds_and_unknown_backend(capsys):
     for argv in (["--seeds"], ["--vec", "nope"], ["--seeds", "x"]):
         with pytest.raises(SystemExit) as e:
