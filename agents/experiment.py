@@ -258,10 +258,12 @@ class Experiment:
     ``env_id``, ``env_kwargs``, ``eval_env_kwargs`` (the evaluation env's full keywords),
     ``hyperparams`` (the zoo entry after the overrides), ``script``/``ppo_kwargs``
     (``common.split_hyperparams`` of it), ``recipe`` (``None``, or the named entry's name, file and
-    run settings), ``run_dir``; the flags of ``args`` hold their resolved values."""
+    run settings), ``run_dir``; ``args`` is a resolved copy of the parsed flags (the namespace given
+    is not changed): every flag the command line left None holds its value from the resumed run, the
+    recipe or :data:`FLAG_DEFAULTS`."""
 
     def __init__(self, args: argparse.Namespace, argv: list[str] | None = None) -> None:
-        self.args, self.argv = args, argv
+        self.argv = argv
         for flag in ("n_envs", "total_timesteps", "eval_episodes", "torch_threads", "update_threads"):
             _check_int(f"--{flag.replace('_', '-')}", getattr(args, flag), 1)
         for flag in ("eval_freq", "save_freq"):
@@ -271,67 +273,93 @@ class Experiment:
         if args.resume and args.init_from:
             raise ValueError("--resume and --init-from exclude each other (continue a run, or start one from it)")
         self.env = self.eval_env = self.train_eval_env = self.model = None
-        self._resolve()
+        self.args = self._resolve(args)
 
     # -- settings ------------------------------------------------------------------------------------
-    def _resolve(self) -> None:
-        a = self.args
+    def _resolve(self, args: argparse.Namespace) -> argparse.Namespace:
+        """The resolved flags: a copy of ``args`` (which stays as parsed) with every flag the command
+        line left None taken from the resumed run, the recipe or :data:`FLAG_DEFAULTS`; sets the
+        resolved settings (see the class docstring) on the experiment."""
+        a = argparse.Namespace(**vars(args))
         self.resume_model = self.resume_stats = self.previous_args = None
-        from_run: dict[str, Any] = {}  # a resumed recipe run's evaluation settings
-        if a.resume:
-            if a.recipe:
-                raise ValueError("--recipe cannot be given with --resume: the run keeps its env and hyperparameters")
-            self.resume_model, self.resume_stats = common.model_and_stats(a.resume, "final")
-            self.run_dir = common.resolve_run(a.resume)
-            old = self.previous_args = common.read_run_args(self.run_dir)
-            if a.env_kwargs:
-                raise ValueError("--env-kwargs cannot change when resuming (the policy was trained on the old env)")
-            if a.env is not None and a.env != old["env"]:
-                raise ValueError(f"--env {a.env!r}: run {str(self.run_dir)!r} trains {old['env']!r}, and "
-                                 f"--resume keeps its env")
-            self.env_id, entry, env_kwargs = old["env"], dict(old["hyperparams"]), dict(old["env_kwargs"])
-            self.recipe = old.get("recipe")
-            if self.recipe:
-                from_run = {k: v for k, v in self.recipe.get("settings", {}).items() if k in RESUMED_RECIPE_KEYS}
-            self.conf = Path(a.conf or common.DEFAULT_HYPERPARAMS)
-            where = f"run {str(self.run_dir)!r}"
-        else:
-            if a.recipe is None and a.env is None:  # no flags: the benchmark recipe
-                a.recipe = common.TRAIN_RECIPE
-            name = a.recipe or a.env
-            self.conf = common.find_entry(name, a.conf) if a.recipe else Path(a.conf or common.DEFAULT_HYPERPARAMS)
-            entry = common.load_hyperparams(name, self.conf)
-            where = f"{self.conf}:{name.split(':')[-1]}"
-        entry.update(common.parse_kwargs(a.params, "--params"))
-        run_settings, entry = common.split_recipe(entry, where)
-        if a.resume:
-            if {"env", "env_kwargs"} & set(run_settings):
-                raise ValueError("--params cannot change env or env_kwargs when resuming")
-        else:
-            recipe_env = run_settings.pop("env", None)
-            if a.recipe:
-                self.env_id = recipe_env or a.recipe
-                if a.env is not None and a.env != self.env_id:
-                    raise ValueError(f"--recipe {a.recipe!r} trains {self.env_id!r}, not --env {a.env!r}; drop --env")
-            else:
-                self.env_id = a.env or common.TRAIN_ENV_ID
-                if recipe_env is not None and recipe_env != self.env_id:
-                    raise ValueError(f"{where} is a recipe for {recipe_env!r}: train it with --recipe {name}")
-            env_kwargs = {**run_settings.pop("env_kwargs", {}), **common.parse_kwargs(a.env_kwargs)}
-            self.recipe = ({"name": name, "conf": str(self.conf), "settings": dict(run_settings)}
-                           if a.recipe or run_settings else None)
-            stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-            self.run_dir = Path(a.log_dir) / (a.run_name or f"{name.split(':')[-1]}_s{a.seed}_{stamp}")
-            if (self.run_dir / common.ARGS_FILE).exists():
-                raise ValueError(f"run directory {str(self.run_dir)!r} already exists; pick another --run-name "
-                                 f"or --resume it")
-        run_settings = {**from_run, **run_settings}
+        entry, env_kwargs, run_settings, where = self._from_run(a) if a.resume else self._from_entry(a)
         if a.n_envs is not None:
             entry["n_envs"] = a.n_envs
         if a.total_timesteps is not None:
             entry["n_timesteps"] = a.total_timesteps
+        self._resolve_flags(a, run_settings, where)
+        # The evaluation env: the training env's keywords with the recipe's and --eval-env-kwargs' overrides.
+        self.eval_overrides = {**run_settings.get("eval_env_kwargs", {}),
+                               **common.parse_kwargs(a.eval_env_kwargs, "--eval-env-kwargs")}
+        if "eval_env_kwargs" in run_settings:  # args.json's flags record what the evaluation env got
+            a.eval_env_kwargs = [json.dumps(self.eval_overrides)]  # (agents.evaluate reads them)
+        self.env_kwargs, self.eval_env_kwargs = env_kwargs, {**env_kwargs, **self.eval_overrides}
+        self._resolve_model(a, entry)
+        self._resolve_teacher(a)
+        self.eval_freq = a.eval_freq if a.eval_freq is not None else max(self.total // 20, 1)
+        self.save_freq = a.save_freq if a.save_freq is not None else max(self.total // 10, 1)
+        return a
 
-        # Flags: the command line's, else the recipe's, else FLAG_DEFAULTS.
+    def _from_run(self, a: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any], str]:
+        """``(entry, env keywords, run settings, where)`` of the run ``--resume`` continues: its env id,
+        keywords and hyperparameters (``--params`` on top), and the settings its recipe gives again
+        (:data:`RESUMED_RECIPE_KEYS`: evaluation envs, cadences, threads, teacher)."""
+        if a.recipe:
+            raise ValueError("--recipe cannot be given with --resume: the run keeps its env and hyperparameters")
+        self.resume_model, self.resume_stats = common.model_and_stats(a.resume, "final")
+        self.run_dir = common.resolve_run(a.resume)
+        old = self.previous_args = common.read_run_args(self.run_dir)
+        if a.env_kwargs:
+            raise ValueError("--env-kwargs cannot change when resuming (the policy was trained on the old env)")
+        if a.env is not None and a.env != old["env"]:
+            raise ValueError(f"--env {a.env!r}: run {str(self.run_dir)!r} trains {old['env']!r}, and "
+                             f"--resume keeps its env")
+        self.env_id, entry, env_kwargs = old["env"], dict(old["hyperparams"]), dict(old["env_kwargs"])
+        self.recipe = old.get("recipe")
+        from_run = {}
+        if self.recipe:
+            from_run = {k: v for k, v in self.recipe.get("settings", {}).items() if k in RESUMED_RECIPE_KEYS}
+        self.conf = Path(a.conf or common.DEFAULT_HYPERPARAMS)
+        where = f"run {str(self.run_dir)!r}"
+        entry.update(common.parse_kwargs(a.params, "--params"))
+        run_settings, entry = common.split_recipe(entry, where)
+        if {"env", "env_kwargs"} & set(run_settings):
+            raise ValueError("--params cannot change env or env_kwargs when resuming")
+        return entry, env_kwargs, {**from_run, **run_settings}, where
+
+    def _from_entry(self, a: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any], str]:
+        """``(entry, env keywords, run settings, where)`` of a new run: the recipe's (no flags:
+        ``common.TRAIN_RECIPE``) or the env id's entry, ``--params`` on top; names the run directory."""
+        if a.recipe is None and a.env is None:  # no flags: the benchmark recipe
+            a.recipe = common.TRAIN_RECIPE
+        name = a.recipe or a.env
+        self.conf = common.find_entry(name, a.conf) if a.recipe else Path(a.conf or common.DEFAULT_HYPERPARAMS)
+        entry = common.load_hyperparams(name, self.conf)
+        where = f"{self.conf}:{name.split(':')[-1]}"
+        entry.update(common.parse_kwargs(a.params, "--params"))
+        run_settings, entry = common.split_recipe(entry, where)
+        recipe_env = run_settings.pop("env", None)
+        if a.recipe:
+            self.env_id = recipe_env or a.recipe
+            if a.env is not None and a.env != self.env_id:
+                raise ValueError(f"--recipe {a.recipe!r} trains {self.env_id!r}, not --env {a.env!r}; drop --env")
+        else:
+            self.env_id = a.env or common.TRAIN_ENV_ID
+            if recipe_env is not None and recipe_env != self.env_id:
+                raise ValueError(f"{where} is a recipe for {recipe_env!r}: train it with --recipe {name}")
+        env_kwargs = {**run_settings.pop("env_kwargs", {}), **common.parse_kwargs(a.env_kwargs)}
+        self.recipe = ({"name": name, "conf": str(self.conf), "settings": dict(run_settings)}
+                       if a.recipe or run_settings else None)
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        self.run_dir = Path(a.log_dir) / (a.run_name or f"{name.split(':')[-1]}_s{a.seed}_{stamp}")
+        if (self.run_dir / common.ARGS_FILE).exists():
+            raise ValueError(f"run directory {str(self.run_dir)!r} already exists; pick another --run-name "
+                             f"or --resume it")
+        return entry, env_kwargs, run_settings, where
+
+    def _resolve_flags(self, a: argparse.Namespace, run_settings: dict[str, Any], where: str) -> None:
+        """The recipe flags of ``a`` (:data:`common.RECIPE_FLAG_KEYS`): the command line's, else the
+        resumed run's (eval_episodes, the teacher's), else the recipe's, else :data:`FLAG_DEFAULTS`."""
         if a.resume:
             before = self.previous_args["flags"].get("eval_episodes") or 10
             if a.eval_episodes not in (None, before):
@@ -353,13 +381,9 @@ class Experiment:
             raise ValueError("--schedule-progress budget needs --time-limit (the budget) and a new run, not --resume "
                              f"(got --time-limit {a.time_limit}, --resume {a.resume})")
 
-        # The evaluation env: the training env's keywords with the recipe's and --eval-env-kwargs' overrides.
-        self.eval_overrides = {**run_settings.get("eval_env_kwargs", {}),
-                               **common.parse_kwargs(a.eval_env_kwargs, "--eval-env-kwargs")}
-        if "eval_env_kwargs" in run_settings:  # args.json's flags record what the evaluation env got
-            a.eval_env_kwargs = [json.dumps(self.eval_overrides)]  # (agents.evaluate reads them)
-        self.env_kwargs, self.eval_env_kwargs = env_kwargs, {**env_kwargs, **self.eval_overrides}
-
+    def _resolve_model(self, a: argparse.Namespace, entry: dict[str, Any]) -> None:
+        """The zoo entry's script settings and PPO arguments, the run started from (``--init-from``),
+        the budget and the vector-env backend."""
         self.hyperparams = entry
         self.script, self.ppo_kwargs = common.split_hyperparams(entry)
         self.init_model = self.init_stats = None
@@ -373,6 +397,9 @@ class Experiment:
             a.vec = self.previous_args.get("vec", "auto")
         a.vec = common.resolve_vec(self.env_id, a.vec)
         a.env, a.conf = self.env_id, str(self.conf)
+
+    def _resolve_teacher(self, a: argparse.Namespace) -> None:
+        """The planner's files of ``--teacher`` (checked now, before any simulation), or None."""
         self.teacher_files = None
         if a.teacher:
             if a.init_from:
@@ -383,24 +410,9 @@ class Experiment:
             from agents import teacher
 
             self.teacher_files = teacher.expand(a.teacher)
-            teacher.load_planner(self.teacher_files)  # checked now, before any simulation
+            teacher.load_planner(self.teacher_files)
         elif a.bc_weight:
             raise ValueError(f"--bc-weight {a.bc_weight} needs --teacher (the planner's episodes)")
-        self.eval_freq = a.eval_freq if a.eval_freq is not None else max(self.total // 20, 1)
-        self.save_freq = a.save_freq if a.save_freq is not None else max(self.total // 10, 1)
-
-    def settings(self) -> dict[str, Any]:
-        """Everything that decides what is trained and how it is evaluated, without the run's name,
-        paths and versions: two experiments with equal settings train the same network."""
-        a = self.args
-        return {"env": self.env_id, "env_kwargs": self.env_kwargs, "eval_env_kwargs": self.eval_env_kwargs,
-                "hyperparams": self.hyperparams, "n_envs": self.n_envs, "total_timesteps": self.total,
-                "frame_stack": self.script["frame_stack"], "seed": a.seed, "vec": a.vec,
-                "eval_train": a.eval_train, "eval_freq": self.eval_freq, "eval_episodes": a.eval_episodes,
-                "save_freq": self.save_freq, "time_limit": a.time_limit, "schedule_progress": a.schedule_progress,
-                "torch_threads": a.torch_threads, "update_threads": a.update_threads, "device": a.device,
-                "resume": None if self.resume_model is None else str(self.resume_model),
-                "init_from": None if self.init_model is None else str(self.init_model)}
 
     # -- envs ----------------------------------------------------------------------------------------
     def create_envs(self, n_envs: int, eval_env: bool = False, env_kwargs: dict[str, Any] | None = None) -> VecEnv:

@@ -11,8 +11,12 @@
 #   (eval_train, eval_freq, eval_episodes, save_freq, time_limit in minutes, update_threads,
 #   schedule_progress, vec). A flag given on the command line wins; --env-kwargs and
 #   --eval-env-kwargs add to the recipe's.
-# Entries share blocks with YAML anchors (`&name`) and merge keys (`<<: *name`); a key written after
-# the merge replaces the merged one (a merge is shallow: env_kwargs are merged the same way, below).
+# Entries share blocks with YAML anchors (`&name`) and merge keys (`<<: *name`, or `<<: [*a, *b]`); a
+# key written after the merge replaces the merged one (a merge is shallow: env_kwargs are merged the
+# same way, below). Equal values are written once and referred to (`*name`), e.g. policy_kwargs.
+# Physics keys come from the version: a ClothDrag-v2 entry does not restate v2's default physics
+# (cloth_env/_versions.py's V2_PHYSICS); an entry of an older id that trains at that setting merges
+# &fast_physics.
 # PyYAML reads `5e-5` (no dot) as a string: write `!!float 5e-5`.
 
 # Stand-in used by the tests (rl-baselines3-zoo's tuned Pendulum entry).
@@ -72,14 +76,13 @@ ClothDrag-v0-log-progress: &v0_recipe
   eval_episodes: 5
   save_freq: 131072
 
-# The same at the fast physics setting (docs/performance.md: run ppo_nf0).
+# The same at the fast physics setting (docs/performance.md: run ppo_nf0): the spectral substep bound at
+# 0.9 of the stability limit and float32 kernels, v2's default physics (V2_PHYSICS), which v0 and v1
+# do not set.
 ClothDrag-v0-log-progress-fast:
   <<: *v0_recipe
   env_kwargs:
-    <<: *v0_task
-    substep_bound: spectral
-    substep_safety: 0.9
-    dtype: float32
+    <<: [*v0_task, &fast_physics {substep_bound: spectral, substep_safety: 0.9, dtype: float32}]
 
 # v1's nominal scene with the v1 entry, 30 min (docs/training.md, "The v1 entry with no flags": ppo_v1n_s0).
 ClothDrag-v1-nominal:
@@ -113,13 +116,11 @@ ClothDrag-v1-variations: &v1_variations
 ClothDrag-v1-residual-deadzone:
   <<: *v1_variations
   env_kwargs:
+    <<: *fast_physics
     variations: train
     obs_frame: sphere
     observe_material: true
     observe_velocities: true
-    substep_bound: spectral
-    substep_safety: 0.9
-    dtype: float32
     action_base: scripted
     residual_scale: 0.05
     residual_after_plan: true
@@ -129,7 +130,8 @@ ClothDrag-v1-residual-deadzone:
   n_timesteps: 6000000
   target_kl: 0.03
   learning_rate: !!float 5e-5
-  policy_kwargs: "dict(log_std_init=-2.5, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  # Small exploration noise for residuals on the plan (log std -2.5: an action std of 0.082).
+  policy_kwargs: &residual_policy "dict(log_std_init=-2.5, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
   update_threads: 2
   time_limit: 30
   eval_freq: 131072
@@ -151,7 +153,7 @@ ClothDrag-v2: &v2
 ClothDrag-v2-from-scratch: &v2_protocol
   <<: *v2
   env: ClothDrag-v2
-  env_kwargs:
+  env_kwargs: &v2_scenes
     variations: train
     obs_frame: sphere
   eval_env_kwargs:
@@ -167,14 +169,13 @@ ClothDrag-v2-from-scratch: &v2_protocol
 ClothDrag-v2-benchmark:
   <<: *v2_protocol
   env_kwargs:
-    variations: train
-    obs_frame: sphere
+    <<: *v2_scenes
     action_base: scripted
     residual_scale: 0.05
   # Small exploration noise and residuals: v1's cloth tears above 15 % strain. Gaussian residuals
   # of std 0.082 on the plan tore 14 of 32 training episodes at residual_scale 0.1 and 2 of 32 at
   # 0.05 (the plan alone: 0); at log_std -1.0 most first episodes were destroyed within 2-7 steps.
-  policy_kwargs: "dict(log_std_init=-2.5, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  policy_kwargs: *residual_policy
   learning_rate: !!float 1e-4
   target_kl: 0.03
 
@@ -187,8 +188,7 @@ ClothDrag-v2-benchmark:
 ClothDrag-v2-teacher: &v2_teacher
   <<: *v2_protocol
   env_kwargs:
-    variations: train
-    obs_frame: sphere
+    <<: *v2_scenes
     action_base: scripted
     residual_scale: 0.3
   teacher: runs/planner_train/train_*.npz
