@@ -9,7 +9,8 @@
 
     python -m agents.baselines --episodes 20              # the baselines table (--md FILE writes it)
     python -m agents.baselines --bench                    # env-steps/s of one env, ms per frame
-    python -m agents.baselines --png docs/drape.png       # picture of the scripted drape
+    python -m agents.baselines --png drape.png            # picture of the scripted drape
+    python -m agents.baselines --env-id ClothDrag-v0 --png docs/drape.png   # the docs' picture (v0)
     python -m agents.baselines --constant                 # zero and best constant action
 """
 
@@ -160,9 +161,9 @@ def table(results: dict[str, dict[str, np.ndarray]], episodes: int) -> str:
     return "\n".join(lines)
 
 
-def bench(repeats: int = 5, steps: int = 100) -> str:
-    """Median env-steps/s of one env (random actions) and ms per rgb_array frame."""
-    env = gym.make("ClothDrag-v0", render_mode="rgb_array")
+def bench(env_id: str = common.DEFAULT_ENV_ID, repeats: int = 5, steps: int = 100) -> str:
+    """Median env-steps/s of one env of ``env_id`` (random actions) and ms per rgb_array frame."""
+    env = gym.make(env_id, render_mode="rgb_array")
     env.reset(seed=0)
     env.action_space.seed(0)
     env.step(env.action_space.sample())  # JIT warm-up
@@ -198,17 +199,17 @@ def bench(repeats: int = 5, steps: int = 100) -> str:
     env.close()
     parts = ", ".join(f"{k} {np.median(v):.2f} ms" for k, v in split.items())
     width, height = u.options.render_size
-    return (f"one env: {np.median(rates):.0f} env-steps/s (median of {repeats}×{steps} random steps; "
+    return (f"one {env_id} env: {np.median(rates):.0f} env-steps/s (median of {repeats}×{steps} random steps; "
             f"{u.solver.substeps} substeps per step, {m.n_springs} springs), "
             f"rgb_array {width}×{height}: {np.median(frames):.2f} ms/frame (median of {repeats}×20); "
             f"per zero-action step (median of {repeats}×{steps}): {parts}")
 
 
-def save_png(path: str, seed: int = 0) -> None:
-    """Start, mid-way and final frame of a scripted episode side by side."""
+def save_png(path: str, env_id: str = common.DEFAULT_ENV_ID, seed: int = 0) -> None:
+    """Start, mid-way and final frame of a scripted episode of ``env_id`` side by side."""
     import imageio.v3 as iio
 
-    env = gym.make("ClothDrag-v0", render_mode="rgb_array")
+    env = gym.make(env_id, render_mode="rgb_array")
     policy = ScriptedPolicy(env)
     obs, _ = env.reset(seed=seed)
     frames, t = [env.render()], 0
@@ -230,7 +231,7 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--episodes", type=int, default=20,
                    help="episodes per policy (with --variations: variation i in episode i)")
-    p.add_argument("--env-id", default=common.DEFAULT_ENV_ID, help="registered ClothDrag id")
+    p.add_argument("--env-id", default=common.DEFAULT_ENV_ID, help="registered ClothDrag id (also of --bench and --png)")
     p.add_argument("--variations", choices=["train", "validation", "test"], default=None,
                    help="evaluate on the scene variations of this split")
     p.add_argument("--bench", action="store_true", help="measure env-steps/s and ms/frame instead")
@@ -243,12 +244,12 @@ def main(argv=None) -> None:
     if args.episodes < 1:
         p.error("--episodes must be >= 1")
     if args.bench:
-        out = bench()
+        out = bench(args.env_id)
         print(out)
         run.write(args.md, out)
         return
     if args.png:
-        save_png(args.png)
+        save_png(args.png, args.env_id)
         return
     env = gym.make(args.env_id, **({} if args.variations is None else {"variations": args.variations}))
     if args.constant:

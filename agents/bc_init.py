@@ -36,12 +36,18 @@ from tqdm.auto import tqdm
 
 from agents import common
 
+# The id whose teacher file exists (docs/examples/end_offset_learnable.py builds v1 envs only), not a
+# version rule: the default of --env.
+ORACLE_ENV_ID = "ClothDrag-v1"
+
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--teacher", required=True, help=".npz with `action` (variations, action dim)")
-    p.add_argument("--env", default="ClothDrag-v1", help="registered ClothDrag env id (default v1: the end-offset "
-                                                        "oracle it clones is v1's)")
+    p.add_argument("--env", default=ORACLE_ENV_ID,
+                   help=f"registered ClothDrag env id (default {ORACLE_ENV_ID}: the end-offset oracle it clones, "
+                        f"docs/examples/end_offset_learnable.py --write-teacher, exists for v1 only; v2 has no "
+                        f"target drape to offset the plan's end towards)")
     p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KW", help="env keyword arguments key=value")
     p.add_argument("--params", nargs="+", default=None, metavar="KW",
                    help="ppo.yml overrides key=value (policy_kwargs, gamma, normalize: as train_ppo)")

@@ -26,7 +26,7 @@ import numpy as np
 import yaml
 
 import cloth_env  # noqa: F401  (registers ClothDrag-v0, also inside spawned vec-env workers)
-from cloth_env._versions import NEWEST_ID
+from cloth_env import NEWEST_ID
 
 AGENTS_DIR = Path(__file__).resolve().parent
 HYPERPARAMS_DIR = AGENTS_DIR / "hyperparams"

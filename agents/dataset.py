@@ -350,9 +350,8 @@ def _stats(rows: list[dict], eps: Sequence[tuple[int, int]]) -> dict:
 
 
 # -- build --------------------------------------------------------------------------------------------------
-def build(args: argparse.Namespace, run: Run) -> dict:
-    """``python -m agents.dataset build``: see the module docstring. Every argument is checked
-    (and the planner files loaded and checked) before any env is made or episode simulated."""
+def _build_inputs(args: argparse.Namespace) -> dict:
+    """The checked arguments of ``build`` and the loaded, checked planner files (nothing simulated)."""
     workers = check.integer("--workers", args.workers, 1, MAX_WORKERS)
     if args.ray_address is not None and not args.ray:
         raise ValueError("--ray-address needs --ray (it names the Ray cluster the replays run on)")
@@ -380,19 +379,15 @@ def build(args: argparse.Namespace, run: Run) -> dict:
         raise ValueError(f"--planner: {plan['files'][plan['file_index'][i]]} has scene {int(plan['variations'][i])}, "
                          f"but the training split has scenes 0..{n_train - 1}: planner files for the dataset must "
                          f"come from python -m agents.planner --variations train")
-    import minari
-    from minari.data_collector.episode_buffer import EpisodeBuffer
+    return {"workers": workers, "dataset_id": dataset_id, "target": target, "plan": plan, "n": n, "n_plan": n_plan,
+            "n_random": n_random, "n_train": n_train}
 
-    t0 = time.perf_counter()
-    env = _env("replay")  # the dataset's spaces and spec (loads, or on first use makes, the scenes)
-    if len(env.unwrapped.variations) != n_train:
-        raise RuntimeError(f"{ENV_ID} has {len(env.unwrapped.variations)} training scenes, expected {n_train}")
-    eps = list(zip(plan["seeds"].tolist(), plan["variations"].tolist()))
-    jobs = ([("planner", s, v, plan["actions"][i], True) for i, (s, v) in enumerate(eps)]
-            + [("scripted", s, v, None, False) for s, v in eps[:n_plan]]
-            + [("random", s, v, None, False) for s, v in eps[:n_random]])
-    results = _run_all(jobs, workers, args.ray, args.ray_address, not args.no_progress_bar)
-    planner_rows, scripted_rows, random_rows = results[:n], results[n:n + n_plan], results[n + n_plan:]
+
+def _references(plan: dict, eps: list[tuple[int, int]], planner_rows: list[dict],
+                random_rows: list[dict]) -> tuple[float, float]:
+    """``(ref_min, ref_max)``: the random policy's and the planner's mean return, after checking that
+    every planner episode replayed to its recorded score and tears (:class:`StaleError` if not)."""
+    n = len(planner_rows)
     stale = [i for i, r in enumerate(planner_rows)
              if not abs(r["final_drape_score"] - plan["drape_score"][i]) <= SCORE_TOL
              or ("torn" in plan and r["torn_total"] != int(plan["torn"][i]))]
@@ -411,15 +406,11 @@ def build(args: argparse.Namespace, run: Run) -> dict:
     if not ref_max > ref_min:
         raise StaleError(f"the planner's mean return {ref_max:.4f} is not above the random policy's {ref_min:.4f}: "
                          f"normalised scores would be meaningless")
-    buffers = [EpisodeBuffer(id=i, seed=int(s), options={"variation": int(v)}, observations=r["observations"],
-                             actions=r["actions"], rewards=r["rewards"].tolist(),
-                             terminations=r["terminations"].tolist(), truncations=r["truncations"].tolist(),
-                             infos=r["infos"])
-               for i, ((s, v), r) in enumerate(zip(eps, planner_rows))]
-    if target.exists():  # --overwrite, checked above; only now that the new episodes are good
-        import shutil
+    return ref_min, ref_max
 
-        shutil.rmtree(target)
+
+def _teacher(plan: dict, n: int, n_random: int) -> tuple[dict, str]:
+    """``(teacher metadata, dataset description)`` of the planner files."""
     configs = plan["config"]
     teacher = {
         "algorithm": "CEM over the handle's waypoints and speed, the simulator as its model (agents.planner)",
@@ -438,6 +429,31 @@ def build(args: argparse.Namespace, run: Run) -> dict:
                    + f" on them. ref_min_score: mean return of uniform random actions ({n_random} episodes, same "
                    f"scenes and seeds); ref_max_score: the planner's mean return. Per-episode seed and scene: episode "
                    f"metadata 'seed' and 'options'. Details: metadata 'cloth_env'.")
+    return teacher, description
+
+
+def _write_dataset(inputs: dict, env, eps: list[tuple[int, int]], rows: tuple[list, list, list], refs: tuple[float, float],
+                   run: Run, t0: float) -> tuple[dict, int]:
+    """Write the Minari dataset of the planner episodes (``rows``: planner, scripted and random
+    replays) with its metadata; ``(metadata, size in bytes)``. Nothing stays on disk if it fails."""
+    import gymnasium as gym
+    import minari
+    from minari.data_collector.episode_buffer import EpisodeBuffer
+
+    dataset_id, target, plan, n = inputs["dataset_id"], inputs["target"], inputs["plan"], inputs["n"]
+    n_plan, n_random = inputs["n_plan"], inputs["n_random"]
+    planner_rows, scripted_rows, random_rows = rows
+    ref_min, ref_max = refs
+    buffers = [EpisodeBuffer(id=i, seed=int(s), options={"variation": int(v)}, observations=r["observations"],
+                             actions=r["actions"], rewards=r["rewards"].tolist(),
+                             terminations=r["terminations"].tolist(), truncations=r["truncations"].tolist(),
+                             infos=r["infos"])
+               for i, ((s, v), r) in enumerate(zip(eps, planner_rows))]
+    if target.exists():  # --overwrite, checked above; only now that the new episodes are good
+        import shutil
+
+        shutil.rmtree(target)
+    teacher, description = _teacher(plan, n, n_random)
     try:
         from importlib.metadata import version
 
@@ -476,7 +492,31 @@ def build(args: argparse.Namespace, run: Run) -> dict:
 
         shutil.rmtree(target, ignore_errors=True)  # no half-written dataset
         raise
-    steps = int(sum(r["steps"] for r in planner_rows))
+    return meta, size
+
+
+def build(args: argparse.Namespace, run: Run) -> dict:
+    """``python -m agents.dataset build``: see the module docstring. Every argument is checked
+    (and the planner files loaded and checked) before any env is made or episode simulated."""
+    inputs = _build_inputs(args)
+    plan, n, n_plan, n_random, n_train = (inputs[k] for k in ("plan", "n", "n_plan", "n_random", "n_train"))
+    dataset_id, target = inputs["dataset_id"], inputs["target"]
+    import minari  # noqa: F401  (a missing minari fails here, before any episode is simulated)
+
+    t0 = time.perf_counter()
+    env = _env("replay")  # the dataset's spaces and spec (loads, or on first use makes, the scenes)
+    if len(env.unwrapped.variations) != n_train:
+        raise RuntimeError(f"{ENV_ID} has {len(env.unwrapped.variations)} training scenes, expected {n_train}")
+    eps = list(zip(plan["seeds"].tolist(), plan["variations"].tolist()))
+    jobs = ([("planner", s, v, plan["actions"][i], True) for i, (s, v) in enumerate(eps)]
+            + [("scripted", s, v, None, False) for s, v in eps[:n_plan]]
+            + [("random", s, v, None, False) for s, v in eps[:n_random]])
+    results = _run_all(jobs, inputs["workers"], args.ray, args.ray_address, not args.no_progress_bar)
+    rows = results[:n], results[n:n + n_plan], results[n + n_plan:]
+    ref_min, ref_max = _references(plan, eps, rows[0], rows[2])
+    meta, size = _write_dataset(inputs, env, eps, rows, (ref_min, ref_max), run, t0)
+    teacher = meta["teacher"]
+    steps = int(sum(r["steps"] for r in rows[0]))
     summary = {"dataset_id": dataset_id, "path": str(target), "episodes": n, "steps": steps, "size_mb": size / 1e6,
                "build_wall_s": time.perf_counter() - t0, "teacher_env_steps": teacher["env_steps"],
                "teacher_wall_s": teacher["wall_s"], "ref_min_score": ref_min, "ref_max_score": ref_max,

@@ -8,7 +8,7 @@ from gymnasium.envs.registration import register, registry
 
 __version__ = "0.2.1"
 
-from ._versions import V1_KWARGS, V2_KWARGS
+from ._versions import NEWEST_ID, V1_KWARGS, V2_KWARGS  # NEWEST_ID: every script's default id
 
 if "ClothDrag-v0" not in registry:
     register(

@@ -95,11 +95,12 @@ def bench_vector(num_envs: int, steps: int) -> dict:
     cams = {s: Camera(width=s, height=s) for s in SIZES}
     rng = np.random.default_rng(0)
     env.reset(seed=0)
+    # (num_envs, 4): centre, radius of each sub-env's sphere; the nominal scene (no variations) has one
+    sph = np.repeat(np.array([[*venv.cfg.sphere_center, venv.cfg.sphere_radius]]), num_envs, 0)
 
     def render(size, mode):
         st = venv.state
         visible = st.alive[:, tri_springs].min(-1) > 0.5
-        sph = venv._spheres  # (num_envs, 4): centre, radius of each sub-env's sphere
         return render_batch(cams[size], st.x, tri, sph[:, :3], sph[:, 3], mode, visible=visible)
 
     keys = [(s, m) for s in SIZES for m in MODES]

@@ -90,6 +90,7 @@ class Split:
         self.task = task
         self.rng = np.random.default_rng(seed)
         self.resets = 0
+        self.done = np.zeros(n, dtype=bool)  # the last step's ends: the sub-envs the next step resets
 
     def env_block(self, steps: int) -> dict:
         env = self.env
@@ -98,8 +99,9 @@ class Split:
             self.spent[k] = 0.0
         t = time.perf_counter()
         for a in actions:
-            self.resets += int(env._autoreset.sum())
-            env.step(a)
+            self.resets += int(self.done.sum())
+            _, _, terminated, truncated, _ = env.step(a)
+            self.done = np.asarray(terminated) | np.asarray(truncated)
         total = time.perf_counter() - t
         return {"total": total / steps, **{k: v / steps for k, v in self.spent.items()}}
 

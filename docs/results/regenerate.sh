@@ -37,7 +37,7 @@ run baselines_v1_test python -m agents.baselines --env-id ClothDrag-v1 --variati
 run v1_design  python -m cloth_env.bench.report --md $R/v1_design.md -- python docs/examples/v1_design.py
 run variations_cache python -m cloth_env.bench.report --md $R/variations_cache.md -- python docs/examples/variation_cache.py
 run variations_speed python -m cloth_env.bench.report --md $R/variations_throughput.md -- python docs/examples/variation_throughput.py --repeats 5 --steps 100
-run envspeed   python -m agents.baselines --bench --md $R/baselines_bench.md
+run envspeed   python -m agents.baselines --env-id ClothDrag-v0 --bench --md $R/baselines_bench.md
 run throughput python -m cloth_env.bench.throughput --quick --md $R/throughput.md
 run soak       env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.soak --steps 24000 --seed 3000000 --md $R/soak.md
 run stability  env NUMBA_NUM_THREADS=1 python -m cloth_env.bench.stability
