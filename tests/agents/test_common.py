@@ -66,11 +66,14 @@ def test_vec_auto_picks_the_native_batch_env_for_cloth_ids():
         common.env_spec("Nope-v9")
 
 
-def test_every_script_defaults_to_the_newest_id():
-    """One constant (cloth_env/_versions.py) names the default env id of the scripts."""
+def test_every_script_defaults_to_the_newest_id(tmp_path):
+    """One constant (cloth_env/_versions.py, exported as cloth_env.NEWEST_ID) names the default env id
+    of the scripts; the trainers with no --env train its benchmark recipe, whose env it is."""
     from agents import evaluate, sweep, train_rllib
-    from cloth_env._versions import NEWEST_ID
+    from cloth_env import NEWEST_ID
 
     assert common.DEFAULT_ENV_ID == common.TRAIN_ENV_ID == NEWEST_ID == "ClothDrag-v2"
-    for script in (evaluate, sweep, train_rllib):
-        assert script.build_parser().get_default("env") == NEWEST_ID, script.__name__
+    assert evaluate.build_parser().get_default("env") == NEWEST_ID
+    assert sweep.resolve_target(sweep.build_parser().parse_args([]))["env"] == NEWEST_ID
+    _, settings = train_rllib._setup_run(train_rllib.build_parser().parse_args(["--log-dir", str(tmp_path)]))
+    assert settings["env"].split(":")[-1] == NEWEST_ID

@@ -88,7 +88,7 @@ def test_default_trains_v2_benchmark_recipe_and_evaluates_on_its_scenes(tmp_path
     assert plain["recipe"] is None and plain["env_kwargs"] == {} and plain["eval_split"] is None
     assert Path(plain["conf"]) == common.DEFAULT_HYPERPARAMS.resolve()
 
-    # What a trial hands to train_ppo and evaluate (Ray's tune.report stubbed).
+    # What a trial hands to train_ppo and evaluate (tune.report stubbed: no Ray instance).
     from agents import train_ppo
 
     calls, run = {}, tmp_path / sweep.RUN_DIR
@@ -100,8 +100,8 @@ def test_default_trains_v2_benchmark_recipe_and_evaluates_on_its_scenes(tmp_path
     monkeypatch.setattr(train_ppo, "train", lambda argv: calls.setdefault("train", argv) and run)
     monkeypatch.setattr(evaluate, "evaluate", lambda argv: calls.setdefault("evaluate", argv) and
                         {"policies": {"PPO run [validation]": {"summary": summary}}})
-    monkeypatch.setitem(sys.modules, "ray.tune", type(sys)("ray.tune"))
-    sys.modules["ray.tune"].report = lambda metrics: calls.setdefault("report", metrics)
+    tune = pytest.importorskip("ray.tune")
+    monkeypatch.setattr(tune, "report", lambda metrics: calls.setdefault("report", metrics))
     monkeypatch.chdir(tmp_path)
     settings = {**target, "env_kwargs_flag": {}, "vec": "dummy", "params": [], "total_timesteps": None,
                 "n_envs": None, "time_limit": None, "eval_freq": None, "save_freq": None, "episodes": 2, "eval_seed": 1000}
