@@ -116,3 +116,15 @@ def test_teacher_needs_residual_training_scenes_and_excludes_init_from(planner_f
     np.savez(bad, actions=np.zeros((1, 150, 3)))
     with pytest.raises(ValueError, match="has no 'drape_score'"):
         train_ppo.make_experiment(["--recipe", "ClothDrag-v2-teacher", "--teacher", str(bad), "--log-dir", str(tmp_path)])
+
+
+def test_tolerance_counts_torn_replays_and_refuses_bad_input(planner_file, monkeypatch):
+    """Noise-free copies replay the planner's path, so none tears; bad counts and noise levels are
+    refused before any replay."""
+    rows = teacher.tolerance([str(planner_file)], episodes=2, copies=1, noises=[0.0])
+    assert rows == [{"noise_m": 0.0, "torn": 0, "replays": 2, "exact_torn": 0, "exact": 2}]
+    monkeypatch.setattr(teacher, "planner_residuals", lambda *a, **k: pytest.fail("replayed before refusing"))
+    for kwargs, match in (({"episodes": 3}, "--episodes"), ({"copies": 0}, "--copies"), ({"noises": [0.8]}, "--noise")):
+        args = {"episodes": 2, "copies": 1, "noises": [0.01], **kwargs}
+        with pytest.raises(ValueError, match=match):
+            teacher.tolerance([str(planner_file)], **args)
