@@ -1,13 +1,15 @@
 """Learning curves (PNG): mean ± std over training seeds of the periodic evaluations of each run.
 
 Reads ``evaluations.npz`` written by ``agents/train_ppo.py``'s EvalCallback. Runs are aligned on
-the evaluation timesteps they share. Horizontal lines for baselines can be read from the JSON that
+the evaluation timesteps they share. Runs of different recipes (as their ``args.json`` records)
+are drawn as one curve per recipe, e.g. every learner of the leaderboard in one figure. Horizontal lines for baselines can be read from the JSON that
 ``agents/evaluate.py --json`` writes.
 
 Examples::
 
     python -m agents.plot_curves runs/ppo_n0 runs/ppo_n1 runs/ppo_n2 --out docs/learning_curve.png
     python -m agents.plot_curves runs/ppo_n* --metric return --baselines-json docs/ppo_results.json
+    python -m agents.plot_curves runs/ppo_v2b_s0 runs/ppo_v2t_s0 --out docs/learning_curve_v2.png
 """
 
 from __future__ import annotations
@@ -57,21 +59,40 @@ def aggregate(curves: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, 
     return common_t, ys.mean(axis=0), ys.std(axis=0)
 
 
+def recipe_of(run: Path) -> str:
+    """The recipe a run trained (its ``args.json``), else its env id."""
+    args = common.read_run_args(run)
+    return (args.get("recipe") or {}).get("name") or args["env"]
+
+
+def group_runs(runs: list[Path]) -> dict[str, list[Path]]:
+    """The runs by :func:`recipe_of`, in the order first seen (one curve each)."""
+    groups: dict[str, list[Path]] = {}
+    for r in runs:
+        groups.setdefault(recipe_of(r), []).append(r)
+    return groups
+
+
 def plot(runs: list[Path], metric: str, out: Path, baselines: dict[str, float] | None = None,
          title: str | None = None, with_train: bool = False, label: str = "") -> Path:
     os.environ.setdefault("MPLBACKEND", "Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
-    seeds = f"mean ± std over {len(runs)} seed{'s' * (len(runs) > 1)}"
-    sets = [("", f"PPO{label}, {seeds}")]
-    if with_train:
-        sets.append(("train_eval", f"PPO on the training scenes, {seeds}"))
-    for c, (sub, name) in enumerate(sets):
-        curves = [load_curve(r, metric, sub) for r in runs]
+    groups = group_runs(runs)
+    sets = []  # (runs, evaluation folder, legend)
+    for recipe, members in groups.items():
+        seeds = f"mean ± std over {len(members)} seeds" if len(members) > 1 else "1 seed"
+        name = f"PPO{label}, {seeds}" if len(groups) == 1 else f"{recipe}{label}, {seeds}"
+        sets.append((members, "", name))
+        if with_train:
+            sets.append((members, "train_eval", f"{name} on the training scenes"))
+    for c, (members, sub, name) in enumerate(sets):
+        curves = [load_curve(r, metric, sub) for r in members]
         t, mean, std = aggregate(curves)
-        for tr, yr in curves:
-            ax.plot(tr, yr, lw=0.8, alpha=0.4, color=f"C{c}", label=None)  # single seeds
+        if len(curves) > 1:
+            for tr, yr in curves:
+                ax.plot(tr, yr, lw=0.8, alpha=0.4, color=f"C{c}", label=None)  # single seeds
         ax.plot(t, mean, lw=2, color=f"C{c}", label=name)
         ax.fill_between(t, mean - std, mean + std, color=f"C{c}", alpha=0.25)
     for i, (name, value) in enumerate((baselines or {}).items()):
