@@ -301,7 +301,7 @@ def task_evaluate_cover(x, v, alive, torn_step, torn_total, cfg, springs, rest, 
 
 
 def task_observation(x, v, sphere, low, high, time=None, material=None, target=None):
-    """The observation as NumPy concatenates and clips it (task.observation is one compiled pass)."""
+    """The observation as NumPy concatenates and clips it (observation.observation is one compiled pass)."""
     lead = x.shape[:-2]
     parts = [x.reshape(*lead, -1)]
     if v is not None:

@@ -83,7 +83,7 @@ class Split:
         env.evaluate = _Timed(env.evaluate, self.spent, "task metrics")
         env.observe = _Timed(env.observe, self.spent, "observation")
         # the twin: the same solver, its cloths in the env's scenes, from the env's current state
-        self.solver = build.solver(env.cfg, env.scene, env.variations, batch=n)
+        self.solver = build.env_solver(env.cfg, env.scene, env.variations, batch=n)
         self.state = self.solver.make_state()
         self.state.assign(env.state)
         self.speed = env.cfg.max_handle_speed

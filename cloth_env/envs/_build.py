@@ -15,12 +15,12 @@ from gymnasium import spaces
 
 from ..sim import _validate as check
 from ..sim.state import ClothState
-from . import task
+from . import objectives, task
 from .camera import MODES as IMAGE_MODES, grid_triangles, render_batch, triangle_springs
+from .observation import observation, observation_bounds, sphere_frame
 from .options import EnvOptions
 from .task import TaskConfig
-from . import variations as variations_module
-from .variations import Variations, physics_base
+from .variations import Variations, load_variations, physics_base
 
 # check.Choices: gym.make tests render_mode against these before __init__ runs; a wrong type
 # (render_mode=3) gets this package's error there instead of an AttributeError inside gymnasium.
@@ -37,33 +37,32 @@ def render_fps(cfg: TaskConfig) -> int:
 
 
 # -- scene, solver, variations ---------------------------------------------------------------------
-def variations(cfg: TaskConfig, options: EnvOptions) -> Variations | None:
+def scene_variations(cfg: TaskConfig, options: EnvOptions) -> Variations | None:
     """The scene variations of ``options`` around ``cfg`` (loaded, or generated and cached), or None."""
     if options.variations is None:
         return None
-    return variations_module.load_variations(cfg, options.variations, options.num_variations,
-                                             options.variation_space)
+    return load_variations(cfg, options.variations, options.num_variations, options.variation_space)
 
 
-def scene(cfg: TaskConfig, var: Variations | None):
+def shared_scene(cfg: TaskConfig, var: Variations | None):
     """The compiled scene: ``cfg``'s, or with variations the one every variation shares (each
     reset writes its variation's material and colliders)."""
     return task.build_scene(cfg if var is None else physics_base(cfg, var.space))
 
 
-def solver(cfg: TaskConfig, scene_, var: Variations | None, batch: int | None = None):
+def env_solver(cfg: TaskConfig, scene, var: Variations | None, batch: int | None = None):
     """The env's solver: one cloth (``batch=None``) or ``batch`` cloths, with variations each in
     variation 0 until a reset draws its scene."""
     if var is None:
-        return task.make_solver(cfg, scene_, batch=batch)
+        return task.make_solver(cfg, scene, batch=batch)
     rows = [0] if batch is None else np.zeros(batch, np.int64)
-    return task.make_solver(cfg, scene_, batch=batch, params=var.cloth_params(rows), substeps=var.substeps)
+    return task.make_solver(cfg, scene, batch=batch, params=var.cloth_params(rows), substeps=var.substeps)
 
 
 def first_target(cfg: TaskConfig, options: EnvOptions, var: Variations | None) -> np.ndarray | None:
     """The target drape (N, 3) before the first reset: variation 0's, the given ``target``, or
-    the scripted plan's (simulated once per configuration); None with the objective "cover"."""
-    if cfg.objective == "cover":
+    the scripted plan's (simulated once per configuration); None if the objective needs none ("cover")."""
+    if not objectives.of(cfg).needs_target:
         return None
     if var is not None:
         return var.target[0]
@@ -74,10 +73,7 @@ def first_target(cfg: TaskConfig, options: EnvOptions, var: Variations | None) -
 
 def first_state(cfg: TaskConfig, var: Variations | None) -> ClothState:
     """The settled cloth of ``cfg`` (or of variation 0), a fresh copy."""
-    if var is None:
-        return task.settled_state(cfg)
-    return ClothState(x=var.settled_x[0].copy(), v=var.settled_v[0].copy(),
-                      alive=var.settled_alive[0].copy(), t=np.zeros(()))
+    return task.settled_state(cfg) if var is None else var.settled(0)
 
 
 def nominal_sphere(cfg: TaskConfig) -> np.ndarray:
@@ -121,19 +117,6 @@ def residual(options: EnvOptions, action: np.ndarray, handle: np.ndarray, ref: n
 
 
 # -- observation -----------------------------------------------------------------------------------
-def sphere_frame(obs: np.ndarray, spheres: np.ndarray, n: int, starts=(0,)) -> np.ndarray:
-    """``obs_frame="sphere"``: particle x, y (the ``3n`` entries from each of ``starts``: the
-    positions, and the target drape if observed) measured from the sphere centre's x, y, in
-    place. A sphere moved on the ground then moves the drape it asks for by the same offset in
-    world coordinates but not in these, which is what a policy should generalise over.
-    ``spheres`` (..., 4) matches ``obs`` (..., W) float32."""
-    c = np.asarray(spheres, dtype=np.float32)
-    for s in starts:
-        obs[..., s:s + 3 * n:3] -= c[..., 0:1]
-        obs[..., s + 1:s + 3 * n:3] -= c[..., 1:2]
-    return obs
-
-
 def sphere_inset(radius, spacing: float):
     """How far the *drawn* sphere shrinks so that flat cloth triangles resting on it (their
     vertices on the surface, their middle inside) do not let it show through: the sagitta of half
@@ -165,7 +148,7 @@ class Observer:
         n = self.n = model.n_particles
         n3 = 3 * n  # where the blocks of positions start: the particles', the target's
         self.position_starts = (0, n3 * (1 + o.observe_velocities)) if o.observe_target else (0,)
-        low, high = task.observation_bounds(
+        low, high = observation_bounds(
             cfg, o.observe_velocities, self.sphere, o.observe_time,
             sphere_bounds=None if var is None else var.sphere_bounds(),
             material_bounds=var.material_bounds() if o.observe_material else None,
@@ -197,7 +180,7 @@ class Observer:
     def vector(self, x, v, spheres, steps, variation, target) -> np.ndarray:
         """The float32 state vector (positions, then the observed extras), clipped, in ``obs_frame``."""
         o = self.options
-        obs = task.observation(x, v if o.observe_velocities else None, spheres if self.sphere else None,
+        obs = observation(x, v if o.observe_velocities else None, spheres if self.sphere else None,
                                self.low, self.high, steps / o.horizon if o.observe_time else None,
                                self.variations.material(variation) if o.observe_material else None,
                                target if o.observe_target else None)

@@ -8,7 +8,8 @@ formulas bit for bit (tests/envs/test_task_kernels.py checks them against tests/
 * the mean over particles with NumPy's pairwise summation (``_pairwise_sum`` copies its order);
 * coverage compares a dot product with a threshold. NumPy took it from BLAS (FMA, its own
   order), so a dot within ``AMBIGUOUS`` of the threshold flags the cloth and the caller redoes
-  that cloth with the NumPy formula: the booleans, hence the coverage, stay NumPy's exactly.
+  that cloth with the NumPy formula (:func:`fix_ambiguous`, plain NumPy): the booleans, hence
+  the coverage, stay NumPy's exactly.
 
 :func:`evaluate` is serial; :func:`evaluate_parallel` spreads a large batch over the threads
 (the vector env uses it from 8 cloths on), with the same arithmetic per cloth. Every parameter
@@ -147,6 +148,25 @@ def _coverage(x, b, cx, cy, cz, reach, dirs, cos_cell, covered):
     for k in range(m):
         count += covered[k]
     return count / m, ambiguous
+
+
+def coverage_numpy(x, center, radius, margin, directions, cell_deg):
+    """The reference formula of the coverage; the kernels defer to it where BLAS's rounding of
+    the dot product decides."""
+    d = x - np.asarray(center)[..., None, :]
+    dist = np.linalg.norm(d, axis=-1)
+    u = d / np.maximum(dist, 1e-12)[..., None]
+    near = dist < np.asarray(radius)[..., None] + margin
+    hit = ((u @ directions.T) > math.cos(math.radians(cell_deg))) & near[..., None]
+    return hit.any(axis=-2).mean(axis=-1)
+
+
+def fix_ambiguous(out, ambiguous, xs, centers, radii, margin, directions, cell_deg) -> None:
+    """Cloths where a dot product lay within rounding of the cell threshold: NumPy decides, so the
+    coverage ``out`` is the reference formula's exactly (rare: a measure-zero set of states)."""
+    for b in np.flatnonzero(ambiguous):
+        out[b] = coverage_numpy(xs[b], centers[b if len(centers) > 1 else 0],
+                                radii[b if len(radii) > 1 else 0], margin, directions, cell_deg)
 
 
 @njit

@@ -9,10 +9,9 @@ from ..sim import Control
 from ..sim import _validate as check
 from ..sim.state import ClothState
 from . import _build as build
-from . import task
-from ._build import copy_obs, sphere_inset  # noqa: F401 (re-exported: they lived here)
-from .options import (ACTION_BASES, IMAGE_STATES, OBS_FRAMES, OBS_MODES, EnvOptions,  # noqa: F401
-                      checked_pair, make_camera, split_kwargs)
+from . import objectives, task
+from ._build import copy_obs
+from .options import EnvOptions, checked_pair, split_kwargs
 from .task import TaskConfig
 from .variations import draw
 
@@ -279,9 +278,9 @@ class ClothDragEnv(gym.Env):
         self.terminate_on_success, self.horizon, self.observe_time = o.terminate_on_success, o.horizon, o.observe_time
         self._size = o.render_size
 
-        self.variations = var = build.variations(cfg, o)
-        self.scene = build.scene(cfg, var)
-        self.solver = build.solver(cfg, self.scene, var)
+        self.variations = var = build.scene_variations(cfg, o)
+        self.scene = build.shared_scene(cfg, var)
+        self.solver = build.env_solver(cfg, self.scene, var)
         self.model = m = self.scene.model
         self._variation = 0
         self.target = build.first_target(cfg, o, var)
@@ -313,7 +312,7 @@ class ClothDragEnv(gym.Env):
         # Draw order (variation, then offset, then noise) is shared with the vector env.
         options = self._set_variation(self.np_random, options)
         offset, noise = task.start_noise(self.np_random, cfg, options)
-        settled = None if self.variations is None else self._settled(self._variation)
+        settled = None if self.variations is None else self.variations.settled(self._variation)
         self.state = task.start_state(cfg, self.solver, offset, noise, settled)
         self._steps = 0
         self._torn_total = 0
@@ -434,11 +433,6 @@ class ClothDragEnv(gym.Env):
         ``cfg``. The scripted controller plans from it."""
         return self.cfg if self.variations is None else self.variations.config(self._variation)
 
-    def _settled(self, i: int) -> ClothState:
-        v = self.variations
-        return ClothState(x=v.settled_x[i].copy(), v=v.settled_v[i].copy(),
-                          alive=v.settled_alive[i].copy(), t=np.zeros(()))
-
     def _set_variation(self, rng: np.random.Generator, options: dict) -> dict:
         """Pick this reset's scene (``options["variation"]`` or a draw from ``rng``); returns the
         remaining options."""
@@ -451,7 +445,7 @@ class ClothDragEnv(gym.Env):
         v = self.variations
         self._variation = i
         self.solver.set_params(0, v.cloth_params([i]))
-        self.target = None if self.cfg.objective == "cover" else v.target[i]
+        self.target = v.target[i] if objectives.of(self.cfg).needs_target else None
         self._sphere = np.array([*v.sphere_center[i], v.sphere_radius[i]])
         if v.space.wind is not None:
             self._wind = np.asarray(v.wind[i], dtype=np.float64)

@@ -6,7 +6,7 @@ set of keywords. :func:`split_kwargs` sorts them: every field of ``TaskConfig`` 
 physics, the task's reward and success) goes to the task, every field of ``EnvOptions`` (what the
 agent observes and how its action is read, the scene variations, images, camera, the episode's
 fixed horizon) to the env. Both are frozen dataclasses that check every value in their
-``__post_init__``; :meth:`EnvOptions.check` then checks the options that depend on the task (a
+``__post_init__``; :meth:`EnvOptions.for_task` then checks the options that depend on the task (a
 target drape with the objective "cover", a target's shape). All of it runs before any variation
 is loaded or any cloth simulated, so a typo fails at once::
 
@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from ..sim import _validate as check
+from . import objectives
 from .camera import MODES as IMAGE_MODES, Camera
 from .task import TaskConfig
 from .variations import SPLITS, VariationSpace
@@ -56,7 +57,7 @@ def make_camera(camera, width: int, height: int) -> Camera:
 class EnvOptions:
     """Env-level options of ClothDrag: observation, action, scene variations, images, camera,
     episode end (see the env's docstring). Every value is checked here; the checks that need the
-    task are :meth:`check`'s. Hashable, like :class:`~cloth_env.envs.task.TaskConfig`."""
+    task are :meth:`for_task`'s. Hashable, like :class:`~cloth_env.envs.task.TaskConfig`."""
 
     # observation
     observe_velocities: bool = False
@@ -153,32 +154,29 @@ class EnvOptions:
 
     @property
     def sees_sphere(self) -> bool:
-        """Whether the sphere is observed: ``observe_sphere``, by default only with variations
-        (a variation env observes what varies)."""
+        """Whether the sphere is observed: ``observe_sphere``; None (v0's and v1's default) observes
+        it only with variations (a variation env observes what varies). ClothDrag-v2 sets
+        ``observe_sphere=True``, so its layout does not depend on ``variations``."""
         return self.variations is not None if self.observe_sphere is None else self.observe_sphere
 
-    def check(self, cfg: TaskConfig) -> "EnvOptions":
-        """The checks of these options against the task ``cfg``; returns ``self``."""
+    def for_task(self, cfg: TaskConfig) -> "EnvOptions":
+        """The checks of these options against the task ``cfg`` (what its objective needs);
+        returns ``self``."""
         if not isinstance(cfg, TaskConfig):
             raise check.ArgumentTypeError(f"cfg must be a TaskConfig, got {check.describe(cfg)}")
-        if self.observe_target and cfg.objective == "cover":
-            raise ValueError("observe_target=True needs a target drape: objective='cover' has none "
+        needs_target = objectives.of(cfg).needs_target
+        if self.observe_target and not needs_target:
+            raise ValueError(f"observe_target=True needs a target drape: objective={cfg.objective!r} has none "
                              "(allowed: observe_target=False)")
         if self.target is not None:
-            if cfg.objective == "cover":
-                raise ValueError("target must be None with objective='cover' (its score needs no target drape)")
+            if not needs_target:
+                raise ValueError(f"target must be None with objective={cfg.objective!r} (its score needs no "
+                                 "target drape)")
             n = cfg.n_particles
             if len(self.target) != n:
                 raise ValueError(f"target must be None or a finite real array of shape ({n}, 3), got shape "
                                  f"({len(self.target)}, 3)")
         return self
-
-    @classmethod
-    def from_kwargs(cls, **kwargs) -> "EnvOptions":
-        unknown = sorted(set(kwargs) - set(OPTION_NAMES))
-        if unknown:
-            raise ValueError(f"unknown EnvOptions argument(s) {unknown}; allowed: {sorted(OPTION_NAMES)}")
-        return cls(**kwargs)
 
     def to_dict(self) -> dict:
         """The options as keywords (``EnvOptions(**o.to_dict()) == o``; the target as an array)."""
@@ -199,7 +197,7 @@ assert not set(TASK_NAMES) & set(OPTION_NAMES), "a keyword must belong to one of
 
 def split_kwargs(kwargs: dict) -> tuple[TaskConfig, EnvOptions]:
     """``gym.make``'s flat keywords as ``(TaskConfig, EnvOptions)``, each checked, then checked
-    together (:meth:`EnvOptions.check`). An unknown keyword is a ``ValueError`` that names it and
+    together (:meth:`EnvOptions.for_task`). An unknown keyword is a ``ValueError`` that names it and
     lists the allowed ones of both."""
     kwargs = check.mapping("kwargs", kwargs)
     unknown = sorted(set(kwargs) - set(TASK_NAMES) - set(OPTION_NAMES))
@@ -208,7 +206,7 @@ def split_kwargs(kwargs: dict) -> tuple[TaskConfig, EnvOptions]:
                          f"{sorted(TASK_NAMES)} and the EnvOptions fields {sorted(OPTION_NAMES)}")
     options = EnvOptions(**{k: v for k, v in kwargs.items() if k in OPTION_NAMES})
     cfg = TaskConfig(**{k: v for k, v in kwargs.items() if k in TASK_NAMES})
-    return cfg, options.check(cfg)
+    return cfg, options.for_task(cfg)
 
 
 def checked_pair(cfg: TaskConfig | None, options: EnvOptions | None) -> tuple[TaskConfig, EnvOptions]:
@@ -217,4 +215,4 @@ def checked_pair(cfg: TaskConfig | None, options: EnvOptions | None) -> tuple[Ta
     cfg = TaskConfig() if cfg is None else check.instance("cfg", cfg, TaskConfig, "a TaskConfig or None")
     options = (EnvOptions() if options is None
                else check.instance("options", options, EnvOptions, "an EnvOptions or None"))
-    return cfg, options.check(cfg)
+    return cfg, options.for_task(cfg)

@@ -36,14 +36,13 @@ from ..sim.bounds import BOUNDS
 from ..sim.solver import DTYPES
 from ..sim.state import ClothState
 from . import _task_kernels as _kernels
+from . import objectives
+# The objectives' scores and reward terms, part of the task's API (cloth_env.envs.objectives).
+from .objectives import (COVER_REWARD_MODES, REWARD_MODES, cap_directions, cover_reward_terms,  # noqa: F401
+                         drape_score, drape_score_cover, reward_terms)
 
 SETTLE_STEPS = 20  # control steps from the flat rest shape to the sagged start shape (1 s)
 OFFSET_STEPS = 5  # control steps that move the handle to its randomised start offset
-CAP_DIRECTIONS = 64  # sample directions on the sphere's upper cap for coverage
-PARALLEL_METRICS = 8  # cloths from which the task metrics run on all threads
-OBS_MARGIN = 1.0  # m beyond the workspace in the observation bounds (> cloth diagonal)
-MAX_OBS_SPEED = 50.0  # m/s, bound (and clip) of the optional velocity observation
-REWARD_MODES = ("score", "log", "progress", "log_progress")
 # Waypoints of each scripted plan (m): the first from the handle's start, the others from the sphere
 # centre, scaled by radius / 0.12 m (see scripted_waypoints).
 PLAN_OFFSETS = {
@@ -54,11 +53,7 @@ PLAN_OFFSETS = {
     "drape": ((-0.019, 0.02, -0.006), ((0.08, -0.012, 0.299), (-0.084, 0.245, 0.121), (-0.06, 0.185, 0.101))),
 }
 SCRIPTED_PLANS = tuple(PLAN_OFFSETS)
-OBJECTIVES = ("target", "cover")  # target: distance to the plan's drape (v0, v1); cover: v2's cap cover at rest
-COVER_REWARD_MODES = ("score", "progress")  # the log modes are of a distance
-
-
-from .._versions import V1_SCENE, V1_TASK  # noqa: E402,F401 (ClothDrag-v1's settings)
+OBJECTIVES = tuple(objectives.OBJECTIVES)  # target: distance to the plan's drape (v0, v1); cover: v2's cap cover at rest
 
 
 @dataclass(frozen=True)
@@ -176,15 +171,13 @@ class TaskConfig:
         check.choice("scripted_plan", self.scripted_plan, SCRIPTED_PLANS)
         set_("handle_reach", check.positive("handle_reach", self.handle_reach, none=True))
         set_("plan_ground_margin", check.boolean("plan_ground_margin", self.plan_ground_margin))
-        check.choice("objective", self.objective, OBJECTIVES)
+        objective = objectives.OBJECTIVES[check.choice("objective", self.objective, OBJECTIVES)]
         set_("cover_height", check.non_negative("cover_height", self.cover_height))
         set_("cover_scale", check.positive("cover_scale", self.cover_scale))
         set_("rest_speed", check.positive("rest_speed", self.rest_speed))
         set_("success_score", check.in_range("success_score", self.success_score, 0.0, 1.0))
         set_("cover_cap_deg", check.in_range("cover_cap_deg", self.cover_cap_deg, 1.0, 90.0))
-        if self.objective == "cover" and self.reward_mode not in COVER_REWARD_MODES:
-            raise ValueError(f"reward_mode must be one of {list(COVER_REWARD_MODES)} with objective='cover' "
-                             f"(the log modes are of a distance), got reward_mode={self.reward_mode!r}")
+        objective.check_reward_mode(self.reward_mode)
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> "TaskConfig":
@@ -227,13 +220,19 @@ def build_scene(cfg: TaskConfig) -> Scene:
 
 
 def make_solver(cfg: TaskConfig, scene: Scene | None = None, batch: int | None = None,
-                params=None, substeps: int | None = None) -> Solver:
-    """Solver that flags (never raises on) a non-finite state: the env ends the episode instead.
-    ``params``/``substeps``: per-cloth parameters and the step count of a variation set."""
+                params=None, substeps: int | None = None, *, dtype: str | None = None,
+                bound: str | None = None, allow_unstable: bool = False) -> Solver:
+    """The solver of ``cfg`` (the one place a :class:`~cloth_env.sim.Solver` is built from a
+    TaskConfig): it flags (never raises on) a non-finite state, so the env ends the episode instead.
+    ``params``/``substeps``: per-cloth parameters and the step count of a variation set.
+    ``dtype``, ``bound`` (None: ``cfg.dtype``, ``cfg.substep_bound``) and ``allow_unstable`` are
+    the variations' overrides: the plan's rollouts run in float64, and a set settles at its
+    known substeps without a per-cloth spectral bound."""
     return Solver(scene or build_scene(cfg), dt=cfg.dt, substeps=substeps or cfg.substeps,
                   integrator=cfg.integrator, batch=batch, on_nonfinite="flag", params=params,
-                  bound=cfg.substep_bound, safety=cfg.substep_safety, dtype=cfg.dtype,
-                  strain_limit=cfg.strain_limit, strain_limit_sweeps=cfg.strain_limit_sweeps)
+                  bound=bound or cfg.substep_bound, safety=cfg.substep_safety, dtype=dtype or cfg.dtype,
+                  allow_unstable=allow_unstable, strain_limit=cfg.strain_limit,
+                  strain_limit_sweeps=cfg.strain_limit_sweeps)
 
 
 def clip_handle_velocity(handle: np.ndarray, velocity: np.ndarray, cfg: TaskConfig) -> np.ndarray:
@@ -501,16 +500,7 @@ def reference_drape(cfg: TaskConfig) -> np.ndarray:
 def objective_directions(cfg: TaskConfig) -> np.ndarray:
     """The cap directions the task metrics use: v0/v1's 60° cap, or the cover objective's
     ``cover_cap_deg`` cap (with as many points)."""
-    return cap_directions() if cfg.objective != "cover" else cap_directions(cap_deg=cfg.cover_cap_deg)
-
-
-def cap_directions(n: int = CAP_DIRECTIONS, cap_deg: float = 60.0) -> np.ndarray:
-    """``n`` near-uniform unit vectors (Fibonacci spiral) on the cap within ``cap_deg`` of +z."""
-    i = np.arange(n) + 0.5
-    cz = 1.0 - (1.0 - math.cos(math.radians(cap_deg))) * i / n
-    phi = i * math.pi * (3.0 - math.sqrt(5.0))
-    s = np.sqrt(1.0 - cz * cz)
-    return np.stack([s * np.cos(phi), s * np.sin(phi), cz], axis=1)
+    return objectives.of(cfg).directions(cfg)
 
 
 def _float_array(name: str, a, tail: tuple) -> np.ndarray:
@@ -550,16 +540,6 @@ def _springs(springs, rest, n: int) -> tuple[np.ndarray, np.ndarray]:
     return springs, rest
 
 
-def _coverage_numpy(x, center, radius, margin, directions, cell_deg):
-    # The reference formula; the kernel defers to it where BLAS's rounding of the dot decides.
-    d = x - np.asarray(center)[..., None, :]
-    dist = np.linalg.norm(d, axis=-1)
-    u = d / np.maximum(dist, 1e-12)[..., None]
-    near = dist < np.asarray(radius)[..., None] + margin
-    hit = ((u @ directions.T) > math.cos(math.radians(cell_deg))) & near[..., None]
-    return hit.any(axis=-2).mean(axis=-1)
-
-
 def _coverage_args(x, center, radius, margin, directions, cell_deg):
     """(x (L, N, 3), centers (1|L, 3), radii (1|L,), reach = radii + margin, directions, cos of
     the cell, lead shape) for the kernels."""
@@ -576,14 +556,6 @@ def _coverage_args(x, center, radius, margin, directions, cell_deg):
             math.cos(math.radians(cell_deg)), lead)
 
 
-def _fix_ambiguous(out, ambiguous, xs, centers, radii, margin, directions, cell_deg) -> None:
-    """Cloths where a dot product lay within rounding of the cell threshold: NumPy decides, so the
-    coverage is the reference formula's exactly (rare: a measure-zero set of states)."""
-    for b in np.flatnonzero(ambiguous):
-        out[b] = _coverage_numpy(xs[b], centers[b if len(centers) > 1 else 0],
-                                 radii[b if len(radii) > 1 else 0], margin, directions, cell_deg)
-
-
 def sphere_coverage(x: np.ndarray, center, radius, margin: float, directions: np.ndarray,
                     cell_deg: float = 12.0) -> np.ndarray:
     """Fraction of the upper cap (60° around +z) covered by cloth, in [0, 1], shape (...).
@@ -596,7 +568,7 @@ def sphere_coverage(x: np.ndarray, center, radius, margin: float, directions: np
     out = np.empty(xs.shape[0])
     ambiguous = np.zeros(xs.shape[0], dtype=np.bool_)
     _kernels.sphere_coverage(xs, centers, reach, dirs, cos_cell, out, ambiguous)
-    _fix_ambiguous(out, ambiguous, xs, centers, radii, margin, dirs, cell_deg)
+    _kernels.fix_ambiguous(out, ambiguous, xs, centers, radii, margin, dirs, cell_deg)
     return out.reshape(lead)
 
 
@@ -609,11 +581,6 @@ def mean_distance(x: np.ndarray, reference: np.ndarray) -> np.ndarray:
     out = np.empty(xs.shape[0])
     _kernels.mean_distance(xs, _per_cloth("reference", reference, lead, x.shape[-2:]), out)
     return out.reshape(lead)
-
-
-def drape_score(distance: np.ndarray, cfg: TaskConfig) -> np.ndarray:
-    """exp(-distance / drape_scale) in (0, 1]: 1 on the target, ≈ 0.01 for the hanging start."""
-    return np.exp(-np.asarray(distance) / cfg.drape_scale)
 
 
 def max_strain(x: np.ndarray, alive: np.ndarray, springs: np.ndarray, rest: np.ndarray) -> np.ndarray:
@@ -642,113 +609,12 @@ def is_destroyed(torn_total: np.ndarray, alive: np.ndarray, handle_mask: np.ndar
     return (np.asarray(torn_total) > cfg.destroy_fraction * n) | detached
 
 
-def reward_terms(distance: np.ndarray, torn_step: np.ndarray, cfg: TaskConfig,
-                 prev_distance: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """Per-step reward terms; the reward is their sum (exactly, in float64).
-
-    ``reward_mode`` sets the drape term, from the mean distance D before (``prev_distance``) and
-    after the step, with ``s = reward_scale`` (default ``drape_scale``):
-
-    * ``score``: ``exp(-D/s)``, the drape score itself when ``s = drape_scale``. The return sums
-      the score over the episode, so it also pays for reaching a sloppy drape early.
-    * ``log``: ``log(s / (D + eps))``, ``eps = progress_epsilon``: dense like ``score``, but each
-      halving of D pays the same, so the last millimetres weigh as much as the first decimetres.
-    * ``progress``: ``exp(-D/s) - exp(-D_prev/s)``, potential-based (Ng et al. 1999): an episode's
-      drape terms add up to the final score minus the start score. A learner that bootstraps
-      the value at truncation (SB3, RLlib) sees an endless task, in which this is the ``score``
-      reward scaled by ``(1 - gamma)``.
-    * ``log_progress``: ``log((D_prev + eps) / (D + eps))``: the same telescoping sum in log
-      distance.
-
-    Without ``prev_distance`` (at reset), or where it is NaN, the progress terms are 0. The drape score stays the
-    task's metric whatever the reward."""
-    d = np.asarray(distance, dtype=np.float64)
-    d0 = d if prev_distance is None else np.asarray(prev_distance, dtype=np.float64)
-    d0 = np.where(np.isnan(d0), d, d0)
-    scale = cfg.drape_scale if cfg.reward_scale is None else cfg.reward_scale
-    if cfg.reward_mode == "score":
-        drape = np.exp(-d / scale)
-    elif cfg.reward_mode == "log":
-        drape = np.log(scale / (d + cfg.progress_epsilon))
-    elif cfg.reward_mode == "progress":
-        drape = np.exp(-d / scale) - np.exp(-d0 / scale)
-    else:
-        drape = np.log((d0 + cfg.progress_epsilon) / (d + cfg.progress_epsilon))
-    return {"reward_drape": drape, "reward_tear": -cfg.tear_penalty * np.asarray(torn_step, dtype=np.float64)}
-
-
-def observation(x: np.ndarray, v: np.ndarray | None, sphere: np.ndarray | None,
-                low: np.ndarray, high: np.ndarray, time: np.ndarray | None = None,
-                material: np.ndarray | None = None, target: np.ndarray | None = None) -> np.ndarray:
-    """Flattened float32 observation: positions (row-major particles, xyz), then optionally
-    velocities, the target drape (``target``: (N, 3) shared or (..., N, 3) per cloth), the
-    sphere (centre xyz, radius: (4,) or (..., 4)), the material parameters (a scene
-    variation's, (..., 10)) and the elapsed fraction of the episode ``time`` (shape
-    ``x.shape[:-2]``); clipped to the space bounds (one compiled pass; the same values as
-    ``np.clip`` of the concatenation in float64, cast to float32)."""
-    x = np.asarray(x, dtype=np.float64)
-    lead = x.shape[:-2]
-    xs = np.ascontiguousarray(x).reshape(-1, *x.shape[-2:])
-    k = xs.shape[0]
-
-    def rows(a, width):  # (1 or k, width) float64
-        a = np.asarray(a, dtype=np.float64)
-        return np.ascontiguousarray(a.reshape(-1, width) if a.size == width or a.shape[:-1] == lead
-                                    else np.broadcast_to(a, (*lead, width)).reshape(-1, width))
-
-    vs = None if v is None else np.ascontiguousarray(np.asarray(v, dtype=np.float64)).reshape(k, -1)
-    goal = None if target is None else rows(np.reshape(target, (*np.shape(target)[:-2], -1)), xs.shape[-2] * 3)
-    sp = None if sphere is None else rows(sphere, 4)
-    mat = None if material is None else rows(material, np.shape(material)[-1])
-    tm = None if time is None else np.ascontiguousarray(
-        np.broadcast_to(np.asarray(time, dtype=np.float64), lead)).reshape(k, 1)
-    xs = xs.reshape(k, -1)
-    width = xs.shape[1] * (1 + (vs is not None) + (goal is not None)) + (0 if sp is None else 4) \
-        + (0 if mat is None else mat.shape[1]) + (0 if tm is None else 1)
-    low, high = np.asarray(low, dtype=np.float32), np.asarray(high, dtype=np.float32)
-    if low.shape != (width,) or high.shape != (width,):
-        raise ValueError(f"low and high must have shape ({width},), got {low.shape} and {high.shape}")
-    out = np.empty((k, width), dtype=np.float32)
-    _kernels.observation(xs, vs, goal, sp, mat, tm, low, high, out)
-    return out.reshape(*lead, width)
-
-
-def observation_bounds(cfg: TaskConfig, with_velocity: bool, with_sphere: bool, with_time: bool = False,
-                       sphere_bounds=None, material_bounds=None, with_target: bool = False):
-    """(low, high) float32: workspace ± OBS_MARGIN for positions and the target drape (z ≥ -0.01:
-    the ground), ±MAX_OBS_SPEED for velocities; the sphere (centre, radius) within ``sphere_bounds`` (low,
-    high) of a variation space, else constant; ``material_bounds`` (low, high) if given; time in
-    [0, 1]."""
-    n = cfg.n_particles
-    lo = np.asarray(cfg.workspace_low) - OBS_MARGIN
-    hi = np.asarray(cfg.workspace_high) + OBS_MARGIN
-    lo[2] = -0.01
-    low, high = [np.tile(lo, n)], [np.tile(hi, n)]
-    if with_velocity:
-        low.append(np.full(3 * n, -MAX_OBS_SPEED))
-        high.append(np.full(3 * n, MAX_OBS_SPEED))
-    if with_target:
-        low.append(np.tile(lo, n))
-        high.append(np.tile(hi, n))
-    if with_sphere:
-        if sphere_bounds is None:
-            c = np.array([*cfg.sphere_center, cfg.sphere_radius])
-            sphere_bounds = (c - 1e-3, c + 1e-3)
-        low.append(np.asarray(sphere_bounds[0]) - 1e-3)
-        high.append(np.asarray(sphere_bounds[1]) + 1e-3)
-    if material_bounds is not None:
-        low.append(np.asarray(material_bounds[0]) - 1e-3)
-        high.append(np.asarray(material_bounds[1]) + 1e-3)
-    if with_time:
-        low.append(np.zeros(1))
-        high.append(np.ones(1))
-    return (np.concatenate(low).astype(np.float32), np.concatenate(high).astype(np.float32))
 
 
 def potential_key(cfg: TaskConfig) -> str:
     """The metric whose value before a step the progress rewards need (``prev_distance`` of
-    :func:`evaluate`): the drape distance (objective "target") or the drape score ("cover")."""
-    return "drape_score" if cfg.objective == "cover" else "drape_distance"
+    :func:`evaluate`): the objective's (:attr:`~cloth_env.envs.objectives.Objective.potential_key`)."""
+    return objectives.of(cfg).potential_key
 
 
 def evaluate(x: np.ndarray, alive: np.ndarray, torn_step: np.ndarray, torn_total: np.ndarray,
@@ -760,21 +626,16 @@ def evaluate(x: np.ndarray, alive: np.ndarray, torn_step: np.ndarray, torn_total
     """All per-step task quantities: metrics, reward terms, reward, success, destroyed.
     ``prev_distance``: the objective's potential before the step (:func:`potential_key`; the
     progress rewards), None at reset. ``sphere_center`` (..., 3) / ``sphere_radius`` (...):
-    per-cloth spheres (scene variations); default the configuration's. The objective "cover"
-    takes no ``reference`` but the velocities ``v`` (like ``x``) and the free particles' indices
-    ``free`` (default all)."""
+    per-cloth spheres (scene variations); default the configuration's. The objective decides what
+    the cloth is compared with (:meth:`~cloth_env.envs.objectives.Objective.against`): the target
+    drape ``reference`` ("target"), or the velocities ``v`` (like ``x``) and the free particles'
+    indices ``free`` (default all) ("cover")."""
+    objective = objectives.of(cfg)
     x = _float_array("x", x, (None, 3))
-    n_p = x.shape[-2]
-    springs, rest = _springs(springs, rest, n_p)
+    springs, rest = _springs(springs, rest, x.shape[-2])
     alive = _float_array("alive", alive, rest.shape)
-    if cfg.objective == "cover":
-        if reference is not None:
-            raise ValueError("reference must be None with objective='cover' (the score needs no target drape)")
-        if v is None:
-            raise ValueError("v (particle velocities, shaped like x) is needed with objective='cover'")
-        reference = _float_array("v", v, x.shape[-2:])  # shaped and broadcast like a per-cloth reference
-    else:
-        reference = _float_array("reference", reference, x.shape[-2:])
+    name, against = objective.against(reference, v)
+    against = _float_array(name, against, x.shape[-2:])
     handle_mask = np.asarray(handle_mask, dtype=bool)
     if handle_mask.shape != rest.shape:
         raise ValueError(f"handle_mask must have shape {rest.shape}, got {handle_mask.shape}")
@@ -783,120 +644,25 @@ def evaluate(x: np.ndarray, alive: np.ndarray, torn_step: np.ndarray, torn_total
     directions = np.ascontiguousarray(_float_array("directions", directions, (None, 3)))
     if directions.ndim != 2:
         raise ValueError(f"directions must have shape (M, 3), got {directions.shape}")
-    lead = np.broadcast_shapes(x.shape[:-2], reference.shape[:-2], alive.shape[:-1], center.shape[:-1],
+    lead = np.broadcast_shapes(x.shape[:-2], against.shape[:-2], alive.shape[:-1], center.shape[:-1],
                                radius.shape)
     xs = _per_cloth("x", x, lead, x.shape[-2:])
     if xs.shape[0] != math.prod(lead):  # one x, several references or spheres: a copy per cloth
         xs = np.ascontiguousarray(np.broadcast_to(xs, (math.prod(lead), *x.shape[-2:])))
-    margin = 0.75 * cfg.size / (cfg.cols - 1)
-    centers, radii = _per_cloth("sphere_center", center, lead, (3,)), _per_cloth("sphere_radius", radius, lead, ())
-    if cfg.objective == "cover":
-        vs = _per_cloth("v", reference, lead, x.shape[-2:])
-        if vs.shape[0] != xs.shape[0]:
-            vs = np.ascontiguousarray(np.broadcast_to(vs, xs.shape))
-        free = np.arange(n_p) if free is None else np.ascontiguousarray(free, dtype=np.int64)
-        return _cover_metrics(xs, vs, _per_cloth("alive", alive, lead, rest.shape), springs, rest,
-                              np.flatnonzero(handle_mask), free, centers, radii, margin, directions,
-                              torn_step, torn_total, cfg, prev_distance, lead)
-    return _metrics(xs, _per_cloth("reference", reference, lead, x.shape[-2:]),
-                    _per_cloth("alive", alive, lead, rest.shape), springs, rest, np.flatnonzero(handle_mask),
-                    centers, radii, margin, directions, torn_step, torn_total, cfg, prev_distance, lead)
+    against = _per_cloth(name, against, lead, x.shape[-2:])
+    if name == "v" and against.shape[0] != xs.shape[0]:  # velocities belong to each cloth: no sharing
+        against = np.ascontiguousarray(np.broadcast_to(against, xs.shape))
+    free = None if free is None else np.ascontiguousarray(free, dtype=np.int64)
+    return objective.metrics(xs, against, _per_cloth("alive", alive, lead, rest.shape), springs, rest,
+                             np.flatnonzero(handle_mask), free,
+                             _per_cloth("sphere_center", center, lead, (3,)),
+                             _per_cloth("sphere_radius", radius, lead, ()), _margin(cfg), directions,
+                             torn_step, torn_total, cfg, prev_distance, lead)
 
 
-def _metrics(xs, refs, alive, springs, rest, handle_springs, centers, radii, margin, directions,
-             torn_step, torn_total, cfg: TaskConfig, prev_distance, lead) -> dict[str, np.ndarray]:
-    """:func:`evaluate` on checked, per-cloth arrays (``xs`` (L, N, 3), ``refs``/``alive``/
-    ``centers``/``radii`` with 1 or L rows); :class:`BatchMetrics` calls it directly."""
-    k = xs.shape[0]
-    dist, coverage, strain = np.empty(k), np.empty(k), np.empty(k)
-    detached, ambiguous = np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.bool_)
-    # One compiled pass over every cloth (the NumPy formulas, bit for bit; see _task_kernels);
-    # a large batch spreads its cloths over the threads.
-    args = (xs, refs, alive, springs, rest, handle_springs, centers, radii + margin, directions,
-            math.cos(math.radians(12.0)))
-    if k >= PARALLEL_METRICS:
-        _kernels.evaluate_parallel(*args, np.empty((k, xs.shape[1])), np.empty((k, 64, 3), dtype=np.int64),
-                                   np.empty((k, directions.shape[0]), dtype=np.bool_), dist, coverage,
-                                   strain, detached, ambiguous)
-    else:
-        _kernels.evaluate(*args, dist, coverage, strain, detached, ambiguous)
-    if ambiguous.any():
-        _fix_ambiguous(coverage, ambiguous, xs, centers, radii, margin, directions, 12.0)
-    dist, coverage, strain, detached = (a.reshape(lead) for a in (dist, coverage, strain, detached))
-    score = drape_score(dist, cfg)
-    terms = reward_terms(dist, torn_step, cfg, prev_distance)
-    destroyed = (np.asarray(torn_total) > cfg.destroy_fraction * rest.shape[0]) | detached
-    out = {
-        "drape_distance": dist,
-        "drape_score": score,
-        "coverage": coverage,
-        "max_strain": strain,
-        "destroyed": destroyed,
-        "is_success": (dist <= cfg.success_distance) & ~destroyed,
-        **terms,
-    }
-    out["reward"] = terms["reward_drape"] + terms["reward_tear"]
-    return out
-
-
-def drape_score_cover(cap_cover: np.ndarray, speed: np.ndarray, cfg: TaskConfig) -> np.ndarray:
-    """ClothDrag-v2's drape score in [0, 1]: the cap cover times
-    ``exp(-max(mean speed - rest_speed, 0) / rest_speed)``, so a cloth swept across the sphere
-    scores less than one lying on it, and a resting cloth's creep (mm/s) costs nothing."""
-    excess = np.maximum(np.asarray(speed) - cfg.rest_speed, 0.0)
-    return np.asarray(cap_cover) * np.exp(-excess / cfg.rest_speed)
-
-
-def cover_reward_terms(score: np.ndarray, torn_step: np.ndarray, cfg: TaskConfig,
-                       prev_score: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """Per-step reward terms of the cover objective; the reward is their sum. ``reward_mode``:
-
-    * ``progress`` (v2): ``score - score_prev``, potential-based (Ng et al. 1999): over an
-      episode the drape terms add up to the final score minus the start score, so the return and
-      the final score rank policies alike (the tear term apart);
-    * ``score``: the drape score itself every step.
-
-    Without ``prev_score`` (at reset), or where it is NaN, the progress term is 0."""
-    sc = np.asarray(score, dtype=np.float64)
-    s0 = sc if prev_score is None else np.asarray(prev_score, dtype=np.float64)
-    s0 = np.where(np.isnan(s0), sc, s0)
-    drape = sc if cfg.reward_mode == "score" else sc - s0
-    return {"reward_drape": drape, "reward_tear": -cfg.tear_penalty * np.asarray(torn_step, dtype=np.float64)}
-
-
-def _cover_metrics(xs, vs, alive, springs, rest, handle_springs, free, centers, radii, margin, directions,
-                   torn_step, torn_total, cfg: TaskConfig, prev_score, lead) -> dict[str, np.ndarray]:
-    """:func:`evaluate` under the objective "cover" on checked, per-cloth arrays (``xs``, ``vs``
-    (L, N, 3), ``alive``/``centers``/``radii`` with 1 or L rows)."""
-    k = xs.shape[0]
-    cap, coverage, speed, strain = np.empty(k), np.empty(k), np.empty(k), np.empty(k)
-    detached, ambiguous = np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.bool_)
-    m = directions.shape[0]
-    args = (xs, vs, alive, springs, rest, handle_springs, free, centers, radii, radii + margin, directions,
-            math.cos(math.radians(12.0)), margin, cfg.cover_height, cfg.cover_scale)
-    if k >= PARALLEL_METRICS:
-        _kernels.evaluate_cover_parallel(*args, np.empty((k, m)), np.empty((k, m), dtype=np.bool_), cap,
-                                         coverage, speed, strain, detached, ambiguous)
-    else:
-        _kernels.evaluate_cover(*args, cap, coverage, speed, strain, detached, ambiguous)
-    if ambiguous.any():
-        _fix_ambiguous(coverage, ambiguous, xs, centers, radii, margin, directions, 12.0)
-    cap, coverage, speed, strain, detached = (a.reshape(lead) for a in (cap, coverage, speed, strain, detached))
-    score = drape_score_cover(cap, speed, cfg)
-    terms = cover_reward_terms(score, torn_step, cfg, prev_score)
-    destroyed = (np.asarray(torn_total) > cfg.destroy_fraction * rest.shape[0]) | detached
-    out = {
-        "drape_score": score,
-        "cap_cover": cap,
-        "mean_speed": speed,
-        "coverage": coverage,
-        "max_strain": strain,
-        "destroyed": destroyed,
-        "is_success": (score >= cfg.success_score) & ~destroyed,
-        **terms,
-    }
-    out["reward"] = terms["reward_drape"] + terms["reward_tear"]
-    return out
+def _margin(cfg: TaskConfig) -> float:
+    """How close to the sphere's surface cloth counts for the coverage: 0.75 grid spacings."""
+    return 0.75 * cfg.size / (cfg.cols - 1)
 
 
 class BatchMetrics:
@@ -906,21 +672,19 @@ class BatchMetrics:
 
     def __init__(self, cfg: TaskConfig, springs, rest, handle_mask, directions) -> None:
         self.cfg = cfg
+        self._objective = objectives.of(cfg)
         self._springs, self._rest = _springs(springs, rest, cfg.n_particles)
         mask = np.asarray(handle_mask, dtype=bool)
         if mask.shape != self._rest.shape:
             raise ValueError(f"handle_mask must have shape {self._rest.shape}, got {mask.shape}")
         self._handle = np.flatnonzero(mask)
         self._directions = np.ascontiguousarray(_float_array("directions", directions, (None, 3)))
-        self._margin = 0.75 * cfg.size / (cfg.cols - 1)
+        self._margin = _margin(cfg)
 
     def __call__(self, x, alive, torn_step, torn_total, reference, prev_distance, centers, radii, v=None,
                  free=None):
         """``reference`` None and ``v`` (B, N, 3), ``free`` (indices) with the objective "cover"."""
-        if self.cfg.objective == "cover":
-            return _cover_metrics(x, v, alive, self._springs, self._rest, self._handle, free, centers, radii,
-                                  self._margin, self._directions, torn_step, torn_total, self.cfg,
-                                  prev_distance, x.shape[:1])
-        return _metrics(x, reference, alive, self._springs, self._rest, self._handle, centers, radii,
-                        self._margin, self._directions, torn_step, torn_total, self.cfg, prev_distance,
-                        x.shape[:1])
+        _, against = self._objective.against(reference, v)
+        return self._objective.metrics(x, against, alive, self._springs, self._rest, self._handle, free, centers,
+                                       radii, self._margin, self._directions, torn_step, torn_total, self.cfg,
+                                       prev_distance, x.shape[:1])

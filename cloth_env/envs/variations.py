@@ -41,10 +41,10 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from ..sim import Control, ClothParams, Plane, Solver, Sphere, stable_substeps
+from ..sim import Control, ClothParams, Plane, Sphere, stable_substeps
 from ..sim import _validate as check
 from ..sim.state import ClothState
-from . import task
+from . import objectives, task
 from .task import TaskConfig
 
 SPLITS = {"train": 0, "test": 1, "validation": 2}  # split → spawn key of its seed stream (disjoint streams)
@@ -198,10 +198,11 @@ class Variations:
                                       for i in idx])
 
     def settled(self, idx) -> ClothState:
-        """Settled start cloths of variations ``idx`` (a batch, copies)."""
-        idx = np.asarray(idx, dtype=np.int64).reshape(-1)
+        """Settled start cloths of variations ``idx`` (copies): a batch for a sequence of indices,
+        one cloth (no batch axis) for an int."""
+        idx = np.asarray(idx, dtype=np.int64)
         return ClothState(x=self.settled_x[idx].copy(), v=self.settled_v[idx].copy(),
-                          alive=self.settled_alive[idx].copy(), t=np.zeros(idx.size))
+                          alive=self.settled_alive[idx].copy(), t=np.zeros(idx.shape))
 
     def material(self, idx) -> np.ndarray:
         """Material observation rows (len(idx), 10): mass (kg), stiffness scales (3), damping
@@ -276,7 +277,7 @@ def simulate(base: TaskConfig, space: VariationSpace, cand: dict, substeps: int,
     The target is the nominal run's final cloth. The noisy runs make *reachable* mean reachable
     from the episodes' start distribution: a drape that the plan only hits from one exact start
     (the cloth tips to either side of the sphere) is rejected."""
-    if base.objective == "cover":  # a geometric score: no target drape, so no rollout but the settling
+    if not objectives.of(base).needs_target:  # a geometric score: no rollout but the settling
         return settle(base, space, cand, substeps, progress)
     b = cand["sphere_radius"].shape[0]
     r = 1 + ROBUST_RUNS
@@ -285,10 +286,10 @@ def simulate(base: TaskConfig, space: VariationSpace, cand: dict, substeps: int,
     model = scene.model
     proto = Variations(base, space, "candidates", {k: v for k, v in cand.items()}, substeps)
     rows = np.tile(np.arange(b), r)  # run j of candidate i is batch row j·b + i
-    # The set's substeps come from base.substep_bound, so the stability check must use it too.
-    solver = Solver(scene, dt=base.dt, substeps=substeps, integrator=base.integrator, batch=b * r,
-                    params=proto.cloth_params(rows), on_nonfinite="flag", bound=base.substep_bound,
-                    strain_limit=base.strain_limit, strain_limit_sweeps=base.strain_limit_sweeps)
+    # The set's substeps come from base.substep_bound, so the stability check uses it too; the
+    # plan's rollouts run in float64 whatever the env's kernel precision (the cache key has no dtype).
+    solver = task.make_solver(base, scene, batch=b * r, params=proto.cloth_params(rows), substeps=substeps,
+                              dtype="float64")
     state = solver.make_state()
     state.x[:, :, 2] += (cand["pin_height"] - base.pin_height)[rows, None]  # pin height moves the cloth
     wind = cand["wind"][rows] if scene.wind is not None else None
@@ -330,8 +331,8 @@ def simulate(base: TaskConfig, space: VariationSpace, cand: dict, substeps: int,
     alive = state.alive[:b]
     strain = task.max_strain(x, alive, model.springs, model.rest_length)
     coverage = task.sphere_coverage(x, cand["sphere_center"], cand["sphere_radius"],
-                                    0.75 * base.size / (base.cols - 1), task.cap_directions())
-    robust = task.drape_score(task.mean_distance(xs[1:], x[None]), base).min(axis=0)
+                                    0.75 * base.size / (base.cols - 1), objectives.cap_directions())
+    robust = objectives.drape_score(task.mean_distance(xs[1:], x[None]), base).min(axis=0)
     valid = (finite & (torn == 0) & (strain < MAX_TARGET_STRAIN) & (coverage >= MIN_COVERAGE)
              & (robust >= MIN_ROBUST_SCORE))
     return {**cand, "settled_x": settled.x, "settled_v": settled.v, "settled_alive": settled.alive,
@@ -353,10 +354,8 @@ def settle(base: TaskConfig, space: VariationSpace, cand: dict, substeps: int,
     # every scene's (the largest eigenvalue grows with each family's stiffness and with 1/mass), so
     # no cloth needs its own bound checked here: Gershgorin bookkeeping with allow_unstable skips
     # 500 dense eigenproblems (≈ 20 s) and changes nothing simulated (the substeps are given).
-    solver = Solver(scene, dt=base.dt, substeps=substeps, integrator=base.integrator, batch=b,
-                    params=proto.cloth_params(np.arange(b)), on_nonfinite="flag", bound="gershgorin",
-                    allow_unstable=True, dtype=base.dtype, strain_limit=base.strain_limit,
-                    strain_limit_sweeps=base.strain_limit_sweeps)
+    solver = task.make_solver(base, scene, batch=b, params=proto.cloth_params(np.arange(b)), substeps=substeps,
+                              bound="gershgorin", allow_unstable=True)
     state = solver.make_state()
     state.x[:, :, 2] += (cand["pin_height"] - base.pin_height)[:, None]  # pin height moves the cloth
     wind = cand["wind"] if scene.wind is not None else None
@@ -384,7 +383,7 @@ def generate(base: TaskConfig, space: VariationSpace, split: str, n: int, seed: 
     kept: dict[str, list] = {}
     count, drawn = 0, 0
     # Valid by construction (objective "cover"): draw just enough; else a quarter more than needed.
-    chunk = n if base.objective == "cover" else max(16, int(n * 1.25))
+    chunk = objectives.of(base).first_chunk(n)
     while count < n:
         cand = space.sample(rng, base, chunk)
         desc = f"cloth-env: {split} variations, {count}/{n} kept, simulating {chunk} candidates"
@@ -429,7 +428,7 @@ def _source_hash() -> str:
     compiled metrics (coverage and strain decide which candidates are kept)."""
     root = Path(__file__).resolve().parents[1]
     h = hashlib.sha256()
-    task = [root / "envs" / f for f in ("task.py", "_task_kernels.py")]
+    task = [root / "envs" / f for f in ("task.py", "objectives.py", "_task_kernels.py")]
     for p in sorted([*(root / "sim").rglob("*.py"), *task, Path(__file__).resolve()]):
         h.update(p.relative_to(root).as_posix().encode())
         h.update(p.read_bytes())
@@ -440,7 +439,7 @@ def cache_key(base: TaskConfig, space: VariationSpace, split: str, n: int, seed:
               substeps: int) -> str:
     # The plan's rollouts run in float64 whatever the env's kernel precision (``dtype``); the
     # cover objective's settling runs at the env's own precision, so its key has the dtype.
-    base_dict = {k: v for k, v in base.to_dict().items() if k != "dtype" or base.objective == "cover"}
+    base_dict = {k: v for k, v in base.to_dict().items() if k != "dtype" or objectives.of(base).keys_dtype}
     spec = {"base": base_dict, "space": dataclasses.asdict(space),
             "split": split, "n": n, "seed": seed, "substeps": substeps,
             "max_target_strain": MAX_TARGET_STRAIN, "min_coverage": MIN_COVERAGE,

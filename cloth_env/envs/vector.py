@@ -113,11 +113,11 @@ class ClothDragVectorEnv(VectorEnv):
                          "autoreset_mode": AutoresetMode.NEXT_STEP}
         self.horizon = o.horizon
 
-        self.variations = var = build.variations(cfg, o)
-        self.scene = build.scene(cfg, var)
+        self.variations = var = build.scene_variations(cfg, o)
+        self.scene = build.shared_scene(cfg, var)
         self.model = m = self.scene.model
         # each sub-env its own scene (material, colliders) in the same compiled call
-        self.solver = build.solver(cfg, self.scene, var, batch=b)
+        self.solver = build.env_solver(cfg, self.scene, var, batch=b)
         self.target = build.first_target(cfg, o, var)
         self._observer = build.Observer(cfg, o, m, var)
         self.single_observation_space = self._observer.space

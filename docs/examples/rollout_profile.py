@@ -59,7 +59,7 @@ def main() -> None:
     model.learn(n * n_steps)  # warm-up: compile, first resets
     native = venv.venv.venv.venv  # VecNormalize → VecMonitor → ClothDragSB3VecEnv → ClothDragVectorEnv
     # the physics-only loop: a twin of the env's solver, in the env's current scenes and state
-    twin = build.solver(native.cfg, native.scene, native.variations, batch=n)
+    twin = build.env_solver(native.cfg, native.scene, native.variations, batch=n)
     twin.set_params(np.arange(n), native.variations.cloth_params(native._variation))
     state = twin.make_state()
     state.assign(native.state)

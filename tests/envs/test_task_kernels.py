@@ -11,7 +11,7 @@ import pytest
 from tests import naive
 from cloth_env._versions import V1_SCENE
 from cloth_env.envs import _task_kernels as kernels
-from cloth_env.envs import task
+from cloth_env.envs import observation, task
 
 SMALL = dict(rows=6, cols=6, max_force=4.5, reference_steps=40)
 
@@ -198,10 +198,10 @@ def test_observation_equals_numpy_concatenate_and_clip(lead):
             + 10 * (material is not None) + (time is not None)
         low = rng.uniform(-2, -0.5, width).astype(np.float32)
         high = rng.uniform(0.5, 2, width).astype(np.float32)
-        _exact(task.observation(x, vel, sphere, low, high, time, material, target),
+        _exact(observation.observation(x, vel, sphere, low, high, time, material, target),
                naive.task_observation(x, vel, sphere, low, high, time, material, target), f"parts {parts}")
     with pytest.raises(ValueError, match="low and high"):
-        task.observation(x, None, None, low[:3], high[:3])
+        observation.observation(x, None, None, low[:3], high[:3])
 
 
 def test_action_to_velocity_equals_the_numpy_formula():
