@@ -89,7 +89,7 @@ def collect(venv: VecNormalize, teacher: np.ndarray, episodes: int, progress: bo
     raw = venv.get_original_obs()
     bar = tqdm(total=episodes, unit="episode", desc="bc: teacher episodes", disable=not progress)
     while done_eps < episodes:
-        var = np.asarray(venv.get_attr("_variation"))
+        var = np.asarray(venv.get_attr("variation"))
         a = teacher[var]
         var_l.append(var)
         obs_l.append(raw)

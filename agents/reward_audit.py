@@ -5,8 +5,8 @@ also has the higher *return*. This script plays the same seeded episodes with ea
 and the baselines of ``agents/evaluate.py``) in the runs' own env (id and keywords, as trained),
 records the objective's potential after every step (:func:`cloth_env.envs.task.potential_key`: the
 drape distance, or the drape score under the objective "cover") and the torn springs, and re-scores
-those steps with the objective's reward terms (:func:`cloth_env.envs.task.reward_terms`,
-:func:`cloth_env.envs.task.cover_reward_terms`) under each ``reward_mode`` and discount γ. The
+those steps with the objective's reward terms (:func:`cloth_env.envs.objectives.reward_terms`,
+:func:`cloth_env.envs.objectives.cover_reward_terms`) under each ``reward_mode`` and discount γ. The
 table shows the mean discounted return per policy; a reward that ranks the policies unlike the
 final drape score pays for something else (here: speed).
 
@@ -33,12 +33,12 @@ import numpy as np
 
 from agents import common
 from agents.evaluate import baseline_policies, ppo_policy
-from cloth_env.envs import task
+from cloth_env.envs import objectives, task
 
 
 # The objective's reward terms from its potential (task.potential_key), and the reward modes it takes.
-_RESCORE = {"drape_distance": (task.reward_terms, task.REWARD_MODES),
-            "drape_score": (task.cover_reward_terms, task.COVER_REWARD_MODES)}
+_RESCORE = {"drape_distance": (objectives.reward_terms, objectives.REWARD_MODES),
+            "drape_score": (objectives.cover_reward_terms, objectives.COVER_REWARD_MODES)}
 
 
 def record(env: gym.Env, policy, seed: int) -> dict[str, np.ndarray]:
@@ -93,9 +93,9 @@ def audit(argv: list[str] | None = None) -> dict[str, Any]:
     args = p.parse_args(argv)
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
-    bad = sorted(set(args.modes or ()) - set(task.REWARD_MODES))
+    bad = sorted(set(args.modes or ()) - set(objectives.REWARD_MODES))
     if bad:
-        raise ValueError(f"--modes: unknown {bad}; choose from {list(task.REWARD_MODES)}")
+        raise ValueError(f"--modes: unknown {bad}; choose from {list(objectives.REWARD_MODES)}")
     if any(not 0.0 < g <= 1.0 for g in args.gammas):
         raise ValueError(f"--gammas must lie in (0, 1], got {args.gammas}")
     runs = [common.resolve_run(r) for r in args.runs]

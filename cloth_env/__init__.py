@@ -8,21 +8,21 @@ from gymnasium.envs.registration import register, registry
 
 __version__ = "0.2.1"
 
-from ._versions import V1_KWARGS, V2_KWARGS
+from ._versions import MAX_EPISODE_STEPS, V1_KWARGS, V2_KWARGS
 
 if "ClothDrag-v0" not in registry:
     register(
         id="ClothDrag-v0",
         entry_point="cloth_env.envs.cloth_drag:ClothDragEnv",
         vector_entry_point="cloth_env.envs.vector:ClothDragVectorEnv",
-        max_episode_steps=150,
+        max_episode_steps=MAX_EPISODE_STEPS,
     )
 if "ClothDrag-v1" not in registry:  # the benchmark: reachable target, recipe defaults
     register(
         id="ClothDrag-v1",
         entry_point="cloth_env.envs.cloth_drag:ClothDragEnv",
         vector_entry_point="cloth_env.envs.vector:ClothDragVectorEnv",
-        max_episode_steps=150,
+        max_episode_steps=MAX_EPISODE_STEPS,
         kwargs=dict(V1_KWARGS),
     )
 if "ClothDrag-v2" not in registry:  # the geometric drape score on the fast physics
@@ -30,6 +30,6 @@ if "ClothDrag-v2" not in registry:  # the geometric drape score on the fast phys
         id="ClothDrag-v2",
         entry_point="cloth_env.envs.cloth_drag:ClothDragEnv",
         vector_entry_point="cloth_env.envs.vector:ClothDragVectorEnv",
-        max_episode_steps=150,
+        max_episode_steps=MAX_EPISODE_STEPS,
         kwargs=dict(V2_KWARGS),
     )

@@ -6,6 +6,9 @@ Kept free of imports so that ``import cloth_env`` (which registers the ids) stay
 
 # The newest benchmark id: every script's default ``--env`` (``agents.common.DEFAULT_ENV_ID``).
 NEWEST_ID = "ClothDrag-v2"
+# Every id's truncation (7.5 s at 20 Hz): the registrations' ``max_episode_steps`` and the native
+# vector env's default.
+MAX_EPISODE_STEPS = 150
 
 # The v1 scene: the handle's plan stays within 0.47 m of the pin (the cloth is 0.5 m wide), so the
 # target drape is reachable by a near-inextensible cloth (largest strain ≈ 5 %); a 2× stiffer
@@ -30,4 +33,8 @@ V1_KWARGS = {**V1_SCENE, **V1_TASK, **V1_ENV}
 V2_SCENE = {**V1_SCENE, "objective": "cover", "cover_cap_deg": 90.0, "scripted_plan": "drape"}
 V2_PHYSICS = dict(substep_bound="spectral", substep_safety=0.9, dtype="float32")
 V2_TASK = dict(max_handle_speed=0.5, reward_mode="progress", scripted_speed=0.268)
-V2_KWARGS = {**V2_SCENE, **V2_PHYSICS, **V2_TASK, **V1_ENV}
+# v2 observes the sphere (centre, radius) in every scene, with or without variations, so its
+# observation layout is the id's (773 numbers): a policy trained on the training scenes runs on
+# any v2 scene (v0 and v1 observe it only with variations, as they always did).
+V2_ENV = {**V1_ENV, "observe_sphere": True}
+V2_KWARGS = {**V2_SCENE, **V2_PHYSICS, **V2_TASK, **V2_ENV}

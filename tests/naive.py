@@ -240,11 +240,11 @@ def task_is_destroyed(torn_total, alive, handle_mask, cfg):
 def task_evaluate(x, alive, torn_step, torn_total, cfg, reference, springs, rest, handle_mask,
                   directions, prev_distance=None, sphere_center=None, sphere_radius=None):
     """``task.evaluate`` as it was in NumPy (its scalar reward terms are still task's)."""
-    from cloth_env.envs import task
+    from cloth_env.envs import objectives, task
 
     dist = task_mean_distance(x, reference)
-    score = task.drape_score(dist, cfg)
-    terms = task.reward_terms(dist, torn_step, cfg, prev_distance)
+    score = objectives.drape_score(dist, cfg)
+    terms = objectives.reward_terms(dist, torn_step, cfg, prev_distance)
     destroyed = task_is_destroyed(torn_total, alive, handle_mask, cfg)
     out = {
         "drape_distance": dist,

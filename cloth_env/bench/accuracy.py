@@ -208,14 +208,14 @@ def drag_comparison(sweep: dict, ref_substeps: int, log=print):
     """The env's default ClothDrag-v0 scene (cloth_env.envs.task) from its settled start, driven
     by its scripted controller for ``reference_steps`` control steps, with each integrator; the
     final drape distance to the env's target, sphere coverage, max strain and torn springs."""
-    from cloth_env.envs import task
+    from cloth_env.envs import objectives, task
 
     cfg = task.TaskConfig()
     scene = task.build_scene(cfg)
     start = task.settled_state(cfg)
     target = task.reference_drape(cfg)
     wps = task.scripted_waypoints(cfg)
-    dirs = task.cap_directions()
+    dirs = objectives.cap_directions()
     m = scene.model
 
     def run(name, n, steps):

@@ -99,7 +99,7 @@ def bench_vector(num_envs: int, steps: int) -> dict:
     def render(size, mode):
         st = venv.state
         visible = st.alive[:, tri_springs].min(-1) > 0.5
-        sph = venv._spheres  # (num_envs, 4): centre, radius of each sub-env's sphere
+        sph = venv._scenes.sphere  # (num_envs, 4): centre, radius of each sub-env's sphere
         return render_batch(cams[size], st.x, tri, sph[:, :3], sph[:, 3], mode, visible=visible)
 
     keys = [(s, m) for s in SIZES for m in MODES]

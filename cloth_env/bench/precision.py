@@ -108,7 +108,7 @@ def bench_vector_env(num_envs, repeats, env_steps, clock):
 
 
 def drape_difference():
-    from cloth_env.envs import task
+    from cloth_env.envs import objectives, task
     from cloth_env.sim import Control
 
     cfg64, cfg32 = task.TaskConfig(), task.TaskConfig(dtype="float32")
@@ -125,7 +125,7 @@ def drape_difference():
     for name, x in (("float32 target", r32), ("float64, start moved 1e-9 m", state.x)):
         d = np.linalg.norm(x - r64, axis=-1)
         out[name] = (1e3 * float(d.mean()), 1e3 * float(d.max()),
-                     float(task.drape_score(task.mean_distance(x, r64), cfg64)))
+                     float(objectives.drape_score(task.mean_distance(x, r64), cfg64)))
     return out
 
 

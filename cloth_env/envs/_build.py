@@ -15,12 +15,12 @@ from gymnasium import spaces
 
 from ..sim import _validate as check
 from ..sim.state import ClothState
-from . import objectives, task
+from . import objectives, task, variations
 from .camera import MODES as IMAGE_MODES, grid_triangles, render_batch, triangle_springs
 from .observation import observation, observation_bounds, sphere_frame
 from .options import EnvOptions
 from .task import TaskConfig
-from .variations import Variations, load_variations, physics_base
+from .variations import Variations, physics_base
 
 # check.Choices: gym.make tests render_mode against these before __init__ runs; a wrong type
 # (render_mode=3) gets this package's error there instead of an AttributeError inside gymnasium.
@@ -41,7 +41,8 @@ def scene_variations(cfg: TaskConfig, options: EnvOptions) -> Variations | None:
     """The scene variations of ``options`` around ``cfg`` (loaded, or generated and cached), or None."""
     if options.variations is None:
         return None
-    return load_variations(cfg, options.variations, options.num_variations, options.variation_space)
+    # (through the module, so a test that replaces variations.load_variations sees every env load)
+    return variations.load_variations(cfg, options.variations, options.num_variations, options.variation_space)
 
 
 def shared_scene(cfg: TaskConfig, var: Variations | None):
@@ -76,11 +77,6 @@ def first_state(cfg: TaskConfig, var: Variations | None) -> ClothState:
     return task.settled_state(cfg) if var is None else var.settled(0)
 
 
-def nominal_sphere(cfg: TaskConfig) -> np.ndarray:
-    """(4,) sphere centre and radius of ``cfg``."""
-    return np.array([*cfg.sphere_center, cfg.sphere_radius])
-
-
 def first_wind(cfg: TaskConfig, var: Variations | None) -> np.ndarray | None:
     """(3,) mean wind force density before the first reset (variation 0's with a wind space)."""
     if var is not None and var.space.wind is not None:
@@ -104,16 +100,6 @@ def plans(cfg: TaskConfig, options: EnvOptions, var: Variations | None) -> np.nd
 
 def action_space() -> spaces.Box:
     return spaces.Box(-1.0, 1.0, (3,), np.float32)
-
-
-def residual(options: EnvOptions, action: np.ndarray, handle: np.ndarray, ref: np.ndarray,
-             index: np.ndarray, waypoints: np.ndarray, cfg: TaskConfig):
-    """The executed action of a residual policy (:func:`task.residual_action`), with
-    ``residual_after_plan`` (the plan alone until its last waypoint): (action, ref, index)."""
-    if options.residual_after_plan:
-        action = np.where(np.asarray(index < waypoints.shape[-2])[..., None], 0.0, action)
-    return task.residual_action(action, handle, ref, index, waypoints, options.residual_scale, cfg,
-                                options.residual_deadzone)
 
 
 # -- observation -----------------------------------------------------------------------------------
@@ -218,15 +204,16 @@ class Renderer:
         self.model, self.render_mode, self.size, self.fps = model, render_mode, size, fps
         self._renderer = None
 
-    def draw(self, x: np.ndarray, alive: np.ndarray, scene_cfg: TaskConfig):
-        """The frame of cloth ``x`` (N, 3) in the scene ``scene_cfg`` (its sphere)."""
+    def draw(self, x: np.ndarray, alive: np.ndarray, scene_cfg: TaskConfig, spec=None):
+        """The frame of cloth ``x`` (N, 3) in the scene ``scene_cfg`` (its sphere); ``spec``: the
+        env's ``EnvSpec`` (None outside ``gym.make``), whose id titles the ``human`` window."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
             return None
         if self._renderer is None:
             from .render import ClothRenderer
             self._renderer = ClothRenderer(self.model, scene_cfg, mode=self.render_mode, size=self.size,
-                                           fps=self.fps)
+                                           fps=self.fps, title="ClothDrag" if spec is None else spec.id)
         else:
             self._renderer.cfg = scene_cfg
         return self._renderer.draw(x, alive)

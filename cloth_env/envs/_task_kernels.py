@@ -154,11 +154,9 @@ def coverage_numpy(x, center, radius, margin, directions, cell_deg):
     """The reference formula of the coverage; the kernels defer to it where BLAS's rounding of
     the dot product decides."""
     d = x - np.asarray(center)[..., None, :]
-    dist = np.linalg.norm(d, axis=-1)
-    u = d / np.maximum(dist, 1e-12)[..., None]
-    near = dist < np.asarray(radius)[..., None] + margin
-    hit = ((u @ directions.T) > math.cos(math.radians(cell_deg))) & near[..., None]
-    return hit.any(axis=-2).mean(axis=-1)
+    dist = np.linalg.norm(d, axis=-1)  # (the unit vectors' dot with each direction, then the cell test)
+    hit = ((d / np.maximum(dist, 1e-12)[..., None]) @ directions.T) > math.cos(math.radians(cell_deg))
+    return (hit & (dist < np.asarray(radius)[..., None] + margin)[..., None]).any(axis=-2).mean(axis=-1)
 
 
 def fix_ambiguous(out, ambiguous, xs, centers, radii, margin, directions, cell_deg) -> None:

@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import gymnasium as gym
 
-from ..sim import Control
 from ..sim import _validate as check
 from ..sim.state import ClothState
 from . import _build as build
-from . import objectives, task
+from . import _step, task
 from ._build import copy_obs
 from .options import EnvOptions, checked_pair, split_kwargs
 from .task import TaskConfig
@@ -214,6 +213,9 @@ class ClothDragEnv(gym.Env):
     the same hemisphere.
 
     ## Version History
+    * v2 (after 0.2.1): the sphere is observed with or without variations (``observe_sphere=True``
+      in the registration: 773 numbers), so a policy trained on the training scenes runs on any
+      v2 scene; before, a scene without variations observed 769.
     * v2: a drape score computed from the scene's geometry (``objective="cover"``, above), so
       there is no target drape and no reference rollout; the scripted plan ``"drape"``
       (``lay_over`` tuned for the cover score on training scenes) stays a baseline, not the
@@ -282,24 +284,21 @@ class ClothDragEnv(gym.Env):
         self.scene = build.shared_scene(cfg, var)
         self.solver = build.env_solver(cfg, self.scene, var)
         self.model = m = self.scene.model
-        self._variation = 0
-        self.target = build.first_target(cfg, o, var)
+        target = build.first_target(cfg, o, var)
+        # One cloth's scene and episode (arrays without a batch axis; the vector env's have one).
+        self._scenes = _step.Scenes.new(cfg, target, build.first_wind(cfg, var))
+        if var is None and target is not None:
+            self._scenes.target = target  # the memoised drape itself, read-only (no copy)
         self._handle_mask, self._free, self._directions = build.task_arrays(cfg, m)
-        self._sphere = build.nominal_sphere(cfg)
         self.action_space = build.action_space()
         self._observer = build.Observer(cfg, o, m, var)
         self.observation_space = self._observer.space
         self.camera, self._extras = self._observer.camera, self._observer.extras
-        self._wind = build.first_wind(cfg, var)
         self.state: ClothState = build.first_state(cfg, var)
-        self._steps = 0
-        self._torn_total = 0
-        self._gust = np.zeros(3)
+        self._ep = _step.Episodes.new(self.state.x[m.handle])
         self._dead = False
         # The scripted plan's waypoints per scene, for action_base="scripted" (residual actions).
         self._plans = build.plans(cfg, o, var)
-        self._plan_index = np.zeros((), dtype=np.int64)
-        self._plan_ref = np.array(self.state.x[m.handle], dtype=np.float64)
         self._last_obs = self._observe()
         self._last_metrics = self._metrics(0)
         self._renderer = build.Renderer(m, render_mode, self._size, self.metadata["render_fps"])
@@ -312,14 +311,10 @@ class ClothDragEnv(gym.Env):
         # Draw order (variation, then offset, then noise) is shared with the vector env.
         options = self._set_variation(self.np_random, options)
         offset, noise = task.start_noise(self.np_random, cfg, options)
-        settled = None if self.variations is None else self.variations.settled(self._variation)
+        settled = None if self.variations is None else self.variations.settled(int(self._scenes.variation))
         self.state = task.start_state(cfg, self.solver, offset, noise, settled)
-        self._steps = 0
-        self._torn_total = 0
-        self._gust = np.zeros(3)
+        self._ep.restart(..., self.state.x[self.model.handle])
         self._dead = False
-        self._plan_index = np.zeros((), dtype=np.int64)
-        self._plan_ref = np.array(self.state.x[self.model.handle], dtype=np.float64)
         obs = self._last_obs = self._observe()
         metrics = self._last_metrics = self._metrics(0)
         info = self._info(metrics, 0, instability=False)
@@ -330,35 +325,29 @@ class ClothDragEnv(gym.Env):
     def step(self, action):
         a = check.array("action", action, (3,), finite=True,
                         expect="an array of 3 finite real numbers (shape (3,); clipped to [-1, 1])")
-        cfg, h = self.cfg, self.model.handle
+        cfg, ep, scenes = self.cfg, self._ep, self._scenes
         if self._dead:  # stepping past an instability: nothing left to simulate
             return self._unstable()
-        if self._plans is not None:
-            a, self._plan_ref, self._plan_index = build.residual(
-                self.options, a, self.state.x[h], self._plan_ref, self._plan_index, self._plans[self._variation], cfg)
-        velocity = task.action_to_velocity(a, self.state.x[h], cfg)
-        wind = None
-        if self._wind is not None:
-            if cfg.gust_std > 0:
-                self._gust = task.gust_step(self._gust, self.np_random.standard_normal(3), cfg)
-            wind = self._wind + self._gust
-        info = self.solver.step(self.state, control=Control(handle_velocity=velocity, wind=wind))
-        self._steps += 1
+        if scenes.wind is not None and cfg.gust_std > 0:
+            ep.gust = task.gust_step(ep.gust, self.np_random.standard_normal(3), cfg)
+        control = _step.control(self.options, cfg, a, self.state.x[self.model.handle], ep,
+                                None if self._plans is None else self._plans[scenes.variation], scenes.wind)
+        info = self.solver.step(self.state, control=control)
+        ep.steps += 1
         if not info.finite[0]:
             self._dead = True
             return self._unstable()
         torn = int(info.torn[0])
-        self._torn_total += torn
-        metrics = self._last_metrics = self._metrics(torn, self._last_metrics[task.potential_key(cfg)])
+        ep.torn_total += torn
+        metrics = self._last_metrics = self._metrics(torn, _step.prev_potential(cfg, self._last_metrics))
         obs = self._last_obs = self._observe()
-        terminated = (bool(metrics["destroyed"]) or (self.terminate_on_success and bool(metrics["is_success"]))
-                      or (self.horizon is not None and self._steps >= self.horizon))
+        terminated = bool(_step.ends(metrics, int(ep.steps), self.options))
         if self.render_mode == "human":
             self.render()
         return obs, float(metrics["reward"]), terminated, False, self._info(metrics, torn, False)
 
     def render(self):
-        return self._renderer.draw(self.state.x, self.state.alive, self.task_config)
+        return self._renderer.draw(self.state.x, self.state.alive, self.task_config, self.spec)
 
     def close(self):
         if hasattr(self, "_renderer"):  # absent when __init__ rejected its arguments
@@ -367,11 +356,12 @@ class ClothDragEnv(gym.Env):
     # -- state ----------------------------------------------------------------------------------
     def get_state(self) -> dict:
         """Everything the dynamics depend on, as a picklable dict of copies."""
-        return {"cloth": self.state.to_dict(), "steps": self._steps, "torn_total": self._torn_total,
-                "gust": self._gust.copy(), "dead": self._dead, "last_obs": copy_obs(self._last_obs),
+        ep = self._ep
+        return {"cloth": self.state.to_dict(), "steps": int(ep.steps), "torn_total": int(ep.torn_total),
+                "gust": ep.gust.copy(), "dead": self._dead, "last_obs": copy_obs(self._last_obs),
                 "last_metrics": dict(self._last_metrics),
-                "rng": self.np_random.bit_generator.state, "variation": self._variation,
-                "plan_index": int(self._plan_index), "plan_ref": self._plan_ref.copy()}
+                "rng": self.np_random.bit_generator.state, "variation": int(self._scenes.variation),
+                "plan_index": int(ep.plan_index), "plan_ref": ep.plan_ref.copy()}
 
     def set_state(self, s: dict) -> None:
         s = check.mapping("state", s, "a dict from get_state()")
@@ -406,8 +396,9 @@ class ClothDragEnv(gym.Env):
         except (TypeError, ValueError, KeyError) as e:
             raise ValueError(f"state['rng'] must be a bit-generator state from get_state(); problem: {e!r}") from None
         self.state = cloth
-        self._steps, self._torn_total, self._dead = steps, torn, dead
-        self._gust = gust
+        ep = self._ep
+        ep.steps[...], ep.torn_total[...], self._dead = steps, torn, dead
+        ep.gust = np.array(gust, dtype=np.float64)
         self._last_obs = last
         self._last_metrics = last_metrics
         self.np_random.bit_generator.state = rng
@@ -415,23 +406,28 @@ class ClothDragEnv(gym.Env):
             self._apply_variation(check.integer("state['variation']", s.get("variation", 0), 0,
                                                 len(self.variations) - 1))
         if self._plans is not None:
-            self._plan_index, self._plan_ref = np.array(plan_index, dtype=np.int64), plan_ref
+            ep.plan_index, ep.plan_ref = np.array(plan_index, dtype=np.int64), plan_ref
 
     # -- scene variations -------------------------------------------------------------------------
     @property
     def variation(self) -> int | None:
         """Index of the current scene in the variation set (None without variations)."""
-        return None if self.variations is None else self._variation
+        return None if self.variations is None else int(self._scenes.variation)
 
     @property
     def variation_name(self) -> str | None:
-        return None if self.variations is None else self.variations.name(self._variation)
+        return None if self.variations is None else self.variations.name(int(self._scenes.variation))
+
+    @property
+    def target(self) -> np.ndarray | None:
+        """The current scene's target drape (N, 3); None if the objective needs none ("cover")."""
+        return self._scenes.target
 
     @property
     def task_config(self) -> TaskConfig:
         """The current scene as a TaskConfig: the variation's (sphere, material, pin height) or
         ``cfg``. The scripted controller plans from it."""
-        return self.cfg if self.variations is None else self.variations.config(self._variation)
+        return self.cfg if self.variations is None else self.variations.config(int(self._scenes.variation))
 
     def _set_variation(self, rng: np.random.Generator, options: dict) -> dict:
         """Pick this reset's scene (``options["variation"]`` or a draw from ``rng``); returns the
@@ -442,13 +438,7 @@ class ClothDragEnv(gym.Env):
         return options
 
     def _apply_variation(self, i: int) -> None:
-        v = self.variations
-        self._variation = i
-        self.solver.set_params(0, v.cloth_params([i]))
-        self.target = v.target[i] if objectives.of(self.cfg).needs_target else None
-        self._sphere = np.array([*v.sphere_center[i], v.sphere_radius[i]])
-        if v.space.wind is not None:
-            self._wind = np.asarray(v.wind[i], dtype=np.float64)
+        self._scenes.apply(self.variations, ..., i, self.solver)
 
     # -- read-only views of the current state (agents, benchmarks) -------------------------------
     def observe(self):
@@ -467,30 +457,33 @@ class ClothDragEnv(gym.Env):
 
     # -- helpers ----------------------------------------------------------------------------------
     def _observe(self):
-        return self._observer.observe(self.state.x, self.state.v, self.state.alive, self._sphere, self._steps,
-                                      self._variation, self.target)
+        sc = self._scenes
+        return self._observer.observe(self.state.x, self.state.v, self.state.alive, sc.sphere, int(self._ep.steps),
+                                      sc.variation, sc.target)
 
     def _observe_vector(self) -> np.ndarray:
         """The state vector the env would observe with ``obs_mode="positions"``."""
-        return self._observer.vector(self.state.x, self.state.v, self._sphere, self._steps, self._variation,
-                                     self.target)
+        sc = self._scenes
+        return self._observer.vector(self.state.x, self.state.v, sc.sphere, int(self._ep.steps), sc.variation,
+                                     sc.target)
 
     def _unstable(self):
         """Non-finite state: end with the last finite observation and metrics, reward 0."""
-        metrics = {**self._last_metrics, "reward_drape": 0.0, "reward_tear": 0.0, "is_success": False}
-        return self._last_obs, 0.0, True, False, self._info(metrics, 0, True)
+        metrics = {**self._last_metrics, **_step.UNSTABLE}
+        return self._last_obs, metrics["reward"], True, False, self._info(metrics, 0, True)
 
     def _metrics(self, torn: int, prev_distance: float | None = None) -> dict:
         m = self.model
-        out = task.evaluate(self.state.x, self.state.alive, torn, self._torn_total, self.cfg,
-                            self.target, m.springs, m.rest_length, self._handle_mask, self._directions,
-                            prev_distance, self._sphere[:3], self._sphere[3], self.state.v, self._free)
+        sc = self._scenes
+        out = task.evaluate(self.state.x, self.state.alive, torn, int(self._ep.torn_total), self.cfg,
+                            sc.target, m.springs, m.rest_length, self._handle_mask, self._directions,
+                            prev_distance, sc.sphere[:3], sc.sphere[3], self.state.v, self._free)
         return {k: np.asarray(v).item() for k, v in out.items()}
 
     def _info(self, metrics: dict, torn: int, instability: bool) -> dict:
         info = {k: v for k, v in metrics.items() if k != "reward"}
-        info.update(torn=torn, torn_total=self._torn_total, instability=instability,
-                    substeps=self.solver.substeps, step=self._steps)
+        info.update(torn=torn, torn_total=int(self._ep.torn_total), instability=instability,
+                    substeps=self.solver.substeps, step=int(self._ep.steps))
         if self.variations is not None:
-            info["variation"] = self._variation
+            info["variation"] = int(self._scenes.variation)
         return info

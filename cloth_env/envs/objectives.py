@@ -115,7 +115,7 @@ def cover_reward_terms(score: np.ndarray, torn_step: np.ndarray, cfg,
 @dataclass(frozen=True)
 class Objective:
     """What one objective scores and how (see the module's table). Subclasses fill the fields
-    and the three methods :meth:`_measure`, :meth:`score` and :meth:`success`; :meth:`metrics`
+    and the methods :meth:`against`, :meth:`reward_terms`, :meth:`judge` and :meth:`_measure`; :meth:`metrics`
     is the step's evaluation, written once for both."""
 
     name: str
@@ -150,11 +150,9 @@ class Objective:
     def reward_terms(self, potential, torn_step, cfg, prev_potential=None) -> dict[str, np.ndarray]:
         raise NotImplementedError
 
-    def score(self, measured: dict, cfg) -> np.ndarray:
-        """The drape score (the metric) from the kernel's measured values."""
-        raise NotImplementedError
-
-    def success(self, values: dict, cfg) -> np.ndarray:
+    def judge(self, measured: dict, cfg) -> tuple[np.ndarray, np.ndarray]:
+        """(drape score (the metric), success before the destroyed test) from the kernel's
+        measured values."""
         raise NotImplementedError
 
     def _measure(self, parallel: bool, xs, against, alive, springs, rest, handle_springs, free, centers, radii,
@@ -179,44 +177,36 @@ class Objective:
         if ambiguous.any():
             _kernels.fix_ambiguous(coverage, ambiguous, xs, centers, radii, margin, directions, CELL_DEG)
         values = {key: a.reshape(lead) for key, a in measured.items()}
-        values["drape_score"] = self.score(values, cfg)
+        values["drape_score"], success = self.judge(values, cfg)
         coverage, strain, detached = (a.reshape(lead) for a in (coverage, strain, detached))
         terms = self.reward_terms(values[self.potential_key], torn_step, cfg, prev_potential)
         destroyed = (np.asarray(torn_total) > cfg.destroy_fraction * rest.shape[0]) | detached
         out = {key: values[key] for key in self.info_keys}
         out.update(coverage=coverage, max_strain=strain, destroyed=destroyed,
-                   is_success=self.success(values, cfg) & ~destroyed, **terms)
+                   is_success=success & ~destroyed, **terms)
         out["reward"] = terms["reward_drape"] + terms["reward_tear"]
         return out
 
 
-@dataclass(frozen=True)
 class Target(Objective):
     """v0/v1: ``exp(-D / drape_scale)`` of the mean distance D to the scene's target drape (the
     scripted plan's cloth); success at ``D <= success_distance``."""
 
-    name: str = "target"
-    potential_key: str = "drape_distance"
-    needs_target: bool = True
-    reward_modes: tuple = REWARD_MODES
-    info_keys: tuple = ("drape_distance", "drape_score")
-    measured: tuple = ("drape_distance",)
-    candidate_surplus: float = 1.25
-    keys_dtype: bool = False
+    def __init__(self) -> None:
+        super().__init__("target", "drape_distance", needs_target=True, reward_modes=REWARD_MODES,
+                         info_keys=("drape_distance", "drape_score"), measured=("drape_distance",),
+                         candidate_surplus=1.25, keys_dtype=False)
+
+    def reward_terms(self, potential, torn_step, cfg, prev_potential=None):
+        return reward_terms(potential, torn_step, cfg, prev_potential)
+
+    def judge(self, measured, cfg):
+        return drape_score(measured["drape_distance"], cfg), measured["drape_distance"] <= cfg.success_distance
 
     def against(self, target, v):
         if target is None:
             raise ValueError("reference (the target drape, (N, 3) or per cloth) is needed with objective='target'")
         return "reference", target
-
-    def reward_terms(self, potential, torn_step, cfg, prev_potential=None):
-        return reward_terms(potential, torn_step, cfg, prev_potential)
-
-    def score(self, measured, cfg):
-        return drape_score(measured["drape_distance"], cfg)
-
-    def success(self, values, cfg):
-        return values["drape_distance"] <= cfg.success_distance
 
     def _measure(self, parallel, xs, against, alive, springs, rest, handle_springs, free, centers, radii, margin,
                  directions, cfg, measured, coverage, strain, detached, ambiguous):
@@ -231,19 +221,14 @@ class Target(Objective):
             _kernels.evaluate(*args, dist, coverage, strain, detached, ambiguous)
 
 
-@dataclass(frozen=True)
 class Cover(Objective):
     """v2: the soft cover of the sphere's cap (``cover_cap_deg``) times a factor for lying still,
     from the scene's geometry alone (no target drape); success at ``score >= success_score``."""
 
-    name: str = "cover"
-    potential_key: str = "drape_score"
-    needs_target: bool = False
-    reward_modes: tuple = COVER_REWARD_MODES
-    info_keys: tuple = ("drape_score", "cap_cover", "mean_speed")
-    measured: tuple = ("cap_cover", "mean_speed")
-    candidate_surplus: float = 1.0
-    keys_dtype: bool = True
+    def __init__(self) -> None:  # every candidate scene is kept; the check runs at the env's precision
+        super().__init__("cover", "drape_score", needs_target=False, reward_modes=COVER_REWARD_MODES,
+                         info_keys=("drape_score", "cap_cover", "mean_speed"), measured=("cap_cover", "mean_speed"),
+                         candidate_surplus=1.0, keys_dtype=True)
 
     def directions(self, cfg):
         """The cover cap's directions (``cover_cap_deg`` around +z, as many as v0/v1's)."""
@@ -256,14 +241,12 @@ class Cover(Objective):
             raise ValueError("v (particle velocities, shaped like x) is needed with objective='cover'")
         return "v", v
 
+    def judge(self, measured, cfg):
+        score = drape_score_cover(measured["cap_cover"], measured["mean_speed"], cfg)
+        return score, score >= cfg.success_score
+
     def reward_terms(self, potential, torn_step, cfg, prev_potential=None):
         return cover_reward_terms(potential, torn_step, cfg, prev_potential)
-
-    def score(self, measured, cfg):
-        return drape_score_cover(measured["cap_cover"], measured["mean_speed"], cfg)
-
-    def success(self, values, cfg):
-        return values["drape_score"] >= cfg.success_score
 
     def _measure(self, parallel, xs, against, alive, springs, rest, handle_springs, free, centers, radii, margin,
                  directions, cfg, measured, coverage, strain, detached, ambiguous):

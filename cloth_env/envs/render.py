@@ -31,7 +31,7 @@ def _import_pygame():
 
 class ClothRenderer:
     def __init__(self, model, cfg, mode: str = "rgb_array", size=(480, 360), fps: int = 20,
-                 eye=_EYE, look_at=_LOOK_AT) -> None:
+                 eye=_EYE, look_at=_LOOK_AT, title: str = "ClothDrag") -> None:
         self.pygame = pg = _import_pygame()
         self.mode, self.size, self.fps = mode, (int(size[0]), int(size[1])), fps
         self.model, self.cfg = model, cfg
@@ -60,7 +60,7 @@ class ClothRenderer:
         if mode == "human":
             pg.display.init()
             self.window = pg.display.set_mode(self.size)
-            pg.display.set_caption("ClothDrag-v0")
+            pg.display.set_caption(title)  # the env's id
             self.clock = pg.time.Clock()
         self.surface = pg.Surface(self.size)
 

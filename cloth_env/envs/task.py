@@ -37,9 +37,7 @@ from ..sim.solver import DTYPES
 from ..sim.state import ClothState
 from . import _task_kernels as _kernels
 from . import objectives
-# The objectives' scores and reward terms, part of the task's API (cloth_env.envs.objectives).
-from .objectives import (COVER_REWARD_MODES, REWARD_MODES, cap_directions, cover_reward_terms,  # noqa: F401
-                         drape_score, drape_score_cover, reward_terms)
+from .objectives import REWARD_MODES
 
 SETTLE_STEPS = 20  # control steps from the flat rest shape to the sagged start shape (1 s)
 OFFSET_STEPS = 5  # control steps that move the handle to its randomised start offset

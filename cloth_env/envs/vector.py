@@ -3,7 +3,9 @@
 The batch is one batched :class:`~cloth_env.sim.Solver` (``batch=num_envs``): per control step one
 call runs every substep of every cloth (the kernels' ``prange`` loops run over all cloths' springs
 and particles at once), and the task (reward, termination, info) is evaluated on the whole batch
-by the same array functions of :mod:`cloth_env.envs.task` that the single env uses. Each sub-env
+by the same array functions of :mod:`cloth_env.envs.task` that the single env uses, under the same
+step rules (:mod:`cloth_env.envs._step`: episode counters, scenes, control, termination,
+instability). Each sub-env
 has its own ``np.random.Generator`` (seed ``s + i``), so for the same seeds and actions a batch
 reproduces ``gymnasium.vector.SyncVectorEnv`` over :class:`~cloth_env.envs.cloth_drag.ClothDragEnv`
 (tests/envs/test_vector.py).
@@ -27,22 +29,21 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.envs.registration import registry
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from .._versions import MAX_EPISODE_STEPS
 from ..sim import Control
 from ..sim import _validate as check
 from ..sim.state import ClothState
-from . import task
 from . import _build as build
+from . import _step, task
 from ._build import copy_obs
 from .options import EnvOptions, checked_pair, split_kwargs
 from .task import TaskConfig
 from .variations import draw
 
-ENV_ID = "ClothDrag-v0"
 # Info keys the env adds to the task metrics, with their dtypes (Python int/bool in the single env).
 _EXTRA_INFO = {"torn": np.int64, "torn_total": np.int64, "instability": np.bool_, "substeps": np.int64,
                "step": np.int64, "variation": np.int64}
@@ -63,7 +64,7 @@ class ClothDragVectorEnv(VectorEnv):
     Args:
         num_envs: number of sub-envs (cloths), >= 1.
         render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (of sub-env 0).
-        max_episode_steps: truncation length; ``None`` takes the registration's (150).
+        max_episode_steps: truncation length; ``None`` takes every id's registered 150 steps.
         **kwargs: as :class:`~cloth_env.envs.cloth_drag.ClothDragEnv`: every field of
             :class:`~cloth_env.envs.task.TaskConfig` and of :class:`~cloth_env.envs.options.EnvOptions`
             (split by :func:`~cloth_env.envs.options.split_kwargs`), the same for every sub-env;
@@ -97,8 +98,7 @@ class ClothDragVectorEnv(VectorEnv):
     def _check_batch(num_envs, max_episode_steps) -> tuple[int, int | None]:
         num_envs = check.integer("num_envs", num_envs, 1, 65_536)
         if max_episode_steps is None:
-            spec = registry.get(ENV_ID)
-            max_episode_steps = None if spec is None else spec.max_episode_steps
+            max_episode_steps = MAX_EPISODE_STEPS  # every id's registered truncation
         return num_envs, (None if max_episode_steps is None
                           else check.integer("max_episode_steps", max_episode_steps, 1))
 
@@ -118,27 +118,20 @@ class ClothDragVectorEnv(VectorEnv):
         self.model = m = self.scene.model
         # each sub-env its own scene (material, colliders) in the same compiled call
         self.solver = build.env_solver(cfg, self.scene, var, batch=b)
-        self.target = build.first_target(cfg, o, var)
+        self._scenes = _step.Scenes.new(cfg, build.first_target(cfg, o, var), build.first_wind(cfg, var), b)
         self._observer = build.Observer(cfg, o, m, var)
         self.single_observation_space = self._observer.space
         self.single_action_space = build.action_space()
         self.observation_space = batch_space(self.single_observation_space, b)
         self.action_space = batch_space(self.single_action_space, b)
 
-        self._variation = np.zeros(b, dtype=np.int64)
-        self._targets = None if self.target is None else np.repeat(np.asarray(self.target)[None], b, 0)
         self._handle_mask, self._free, self._directions = build.task_arrays(cfg, m)
-        self._spheres = np.repeat(build.nominal_sphere(cfg)[None], b, 0)
-        self._centers, self._radii = np.zeros((b, 3)), np.zeros(b)  # contiguous copies of _spheres
+        self._centers, self._radii = np.zeros((b, 3)), np.zeros(b)  # contiguous copies of the spheres
         self._metric_fn = task.BatchMetrics(cfg, m.springs, m.rest_length, self._handle_mask, self._directions)
-        wind = build.first_wind(cfg, var)
-        self._winds = None if wind is None else np.repeat(wind[None], b, 0)
         # batch size → solver of the reset motion (only without per-cloth steps: non-grid paths)
         self._reset_solvers: dict[int, Any] = {}
         self._ones = np.ones(b, dtype=np.int64)
         self._plans = build.plans(cfg, o, var)
-        self._plan_index = np.zeros(b, dtype=np.int64)
-        self._plan_ref = np.zeros((b, 3))
 
         self.state = self.solver.make_state()
         settled = build.first_state(cfg, var)
@@ -147,9 +140,7 @@ class ClothDragVectorEnv(VectorEnv):
             getattr(self.state, name)[...] = getattr(settled, name)
         self._rngs: list[np.random.Generator | None] = [None] * b
         self._rng_seeds: list[int | None] = [None] * b
-        self._steps = np.zeros(b, dtype=np.int64)
-        self._torn_total = np.zeros(b, dtype=np.int64)
-        self._gust = np.zeros((b, 3))
+        self._ep = _step.Episodes.new(np.zeros((b, 3)))
         self._autoreset = np.zeros(b, dtype=bool)
         self._needs_reset = True
         self._renderer = build.Renderer(m, render_mode, o.render_size, self.metadata["render_fps"])
@@ -182,8 +173,7 @@ class ClothDragVectorEnv(VectorEnv):
         for i in rows:
             if seeds[i] is not None:
                 self._rngs[i], self._rng_seeds[i] = seeding.np_random(seeds[i])
-        start, idx = self._start(rows, options)
-        self._restart(rows, start, idx, params=start is not None)
+        self._restart(rows, self._start(rows, options))
         metrics, obs = self.evaluate(np.zeros(b, dtype=np.int64)), self.observe()
         for k, v in metrics.items():
             self._metrics[k][rows] = v[rows]
@@ -201,78 +191,74 @@ class ClothDragVectorEnv(VectorEnv):
     def step(self, actions):
         if self._needs_reset:
             raise gym.error.ResetNeeded("call reset() before step()")
-        b, cfg = self.num_envs, self.cfg
+        b, cfg, ep = self.num_envs, self.cfg, self._ep
         a = check.array("actions", actions, (b, 3), finite=True,
                         expect=f"a finite real array of shape ({b}, 3) (clipped to [-1, 1])")
         resetting = self._autoreset.copy()
         stepping = ~resetting
         rows = np.flatnonzero(resetting)
         idx = offset = steps = None
-        in_batch = self.solver.per_cloth_steps
         if rows.size:  # autoreset: the start motion runs in this batch step (all of it if it can)
-            idx, offset, noise = self._draws(rows, {})
-            if idx is not None:  # the new scenes' material before the batch step
-                self._variation[rows] = idx
-                self.solver.set_params(rows, self.variations.cloth_params(idx))
-            self._write(rows, task.start_noisy(cfg, self.model, noise, self._settled(idx), rows.size))
-            if in_batch:
-                steps = self._ones.copy()
-                steps[rows] = task.OFFSET_STEPS
-
-        x = self.state.x
-        if self._plans is not None:  # (reset rows too: their action is replaced below)
-            a, self._plan_ref, self._plan_index = build.residual(
-                self.options, a, x[:, self.model.handle], self._plan_ref, self._plan_index,
-                self._plans[self._variation], cfg)
-        velocity = task.action_to_velocity(a, x[:, self.model.handle], cfg)
+            idx, offset, steps = self._begin_autoreset(rows)
+        if self._scenes.wind is not None and cfg.gust_std > 0:
+            for i in np.flatnonzero(stepping):  # each sub-env draws from its own generator
+                ep.gust[i] = task.gust_step(ep.gust[i], self._rngs[i].standard_normal(3), cfg)
+        # (reset rows too: their action and wind are replaced by the start motion's below)
+        control = _step.control(self.options, cfg, a, self.state.x[:, self.model.handle], ep,
+                                None if self._plans is None else self._plans[self._scenes.variation],
+                                self._scenes.wind)
         if rows.size:
-            velocity[rows] = task.offset_velocity(offset, cfg)
-        wind = None
-        if self._winds is not None:
-            if cfg.gust_std > 0:
-                for i in np.flatnonzero(stepping):  # each sub-env draws from its own generator
-                    self._gust[i] = task.gust_step(self._gust[i], self._rngs[i].standard_normal(3), cfg)
-            wind = self._winds + self._gust
-            wind[rows] = self.scene.wind.force_density  # the start motion's wind: the scene's mean
-        info = self.solver.step(self.state, control=Control(handle_velocity=velocity, wind=wind),
-                                steps=steps)
+            control.handle_velocity[rows] = task.offset_velocity(offset, cfg)
+            if control.wind is not None:  # the start motion's wind: the scene's mean
+                control.wind[rows] = self.scene.wind.force_density
+        info = self.solver.step(self.state, control=control, steps=steps)
         finite = info.finite | resetting
         torn = np.where(stepping & finite, info.torn, 0)
-        self._steps[stepping] += 1
-        self._torn_total += torn
+        ep.steps[stepping] += 1
+        ep.torn_total += torn
         if rows.size:  # (the rest of the start motion, without per-cloth steps), then the new episodes
             start = None
-            if not in_batch:
+            if steps is None:
                 mid = ClothState(x=self.state.x[rows], v=self.state.v[rows], alive=self.state.alive[rows],
                                  t=np.zeros(rows.size))
                 start = self._motion(idx, mid, offset, task.OFFSET_STEPS - 1)
-            self._restart(rows, start, idx, params=False)
+            self._restart(rows, start)
+        return self._outcome(stepping, finite, torn)
 
+    def _begin_autoreset(self, rows: np.ndarray):
+        """Sub-envs ``rows`` draw their new scene and start noise and take the noisy settled cloth;
+        (scenes or None, handle offsets, per-cloth step counts or None without per-cloth steps)."""
+        idx, offset, noise = self._draws(rows, {})
+        if idx is not None:  # the new scenes' material before the batch step
+            self._scenes.apply(self.variations, rows, idx, self.solver)
+        self._write(rows, task.start_noisy(self.cfg, self.model, noise, self._settled(idx), rows.size))
+        steps = None
+        if self.solver.per_cloth_steps:
+            steps = self._ones.copy()
+            steps[rows] = task.OFFSET_STEPS
+        return idx, offset, steps
+
+    def _outcome(self, stepping: np.ndarray, finite: np.ndarray, torn: np.ndarray):
+        """The step's return after the physics: metrics, observation, termination, truncation."""
+        b, ep = self.num_envs, self._ep
         unstable = ~finite
         live = stepping & finite
-        prev = np.where(resetting, np.nan, self._metrics[task.potential_key(cfg)])  # NaN: reset rows start afresh
+        # NaN: the rows that reset start afresh (no progress reward)
+        prev = np.where(stepping, _step.prev_potential(self.cfg, self._metrics), np.nan)
         metrics = self.evaluate(torn, prev)
         obs = self.observe()
         if unstable.any():  # unstable rows keep their last finite metrics and obs
             for k, v in metrics.items():
                 v[unstable] = self._metrics[k][unstable]
-            metrics["reward_drape"][unstable] = 0.0
-            metrics["reward_tear"][unstable] = 0.0
-            metrics["is_success"][unstable] = False
-            metrics["reward"][unstable] = 0.0
+            for k, v in _step.UNSTABLE.items():
+                metrics[k][unstable] = v
             assign_rows(obs, self._obs, unstable)
         self._metrics, self._obs = metrics, obs
-
-        terminated = live & metrics["destroyed"]
-        if self.options.terminate_on_success:
-            terminated |= live & metrics["is_success"]
-        if self.horizon is not None:
-            terminated |= live & (self._steps >= self.horizon)
-        terminated |= unstable
+        terminated = (live & _step.ends(metrics, ep.steps, self.options)) | unstable
         truncated = np.zeros(b, dtype=bool)
         if self.max_episode_steps is not None:
-            truncated = stepping & (self._steps >= self.max_episode_steps)
-        rewards = np.where(resetting, 0.0, metrics["reward"])
+            truncated = stepping & (ep.steps >= self.max_episode_steps)
+        rewards = np.where(stepping, metrics["reward"], 0.0)
         self._autoreset = terminated | truncated
         info = self._info(metrics, torn, unstable, np.arange(b))
         if self.render_mode == "human":
@@ -286,8 +272,8 @@ class ClothDragVectorEnv(VectorEnv):
     def render_env(self, index: int):
         """The frame of sub-env ``index``, in its own scene (as the single env draws it)."""
         i = check.integer("index", index, 0, self.num_envs - 1)
-        scene_cfg = self.cfg if self.variations is None else self.variations.config(int(self._variation[i]))
-        return self._renderer.draw(self.state.x[i], self.state.alive[i], scene_cfg)
+        scene_cfg = self.cfg if self.variations is None else self.variations.config(int(self._scenes.variation[i]))
+        return self._renderer.draw(self.state.x[i], self.state.alive[i], scene_cfg, getattr(self, "spec", None))
 
     def close_extras(self, **kwargs: Any) -> None:
         if hasattr(self, "_renderer"):  # absent when __init__ rejected its arguments
@@ -371,68 +357,52 @@ class ClothDragVectorEnv(VectorEnv):
             solver.step(st, control=Control(handle_velocity=vel))
         return ClothState(x=st.x[:k], v=st.v[:k], alive=st.alive[:k], t=np.zeros(k))
 
-    def _start(self, rows: np.ndarray, options: dict) -> tuple[ClothState | None, np.ndarray | None]:
-        """Start states of sub-envs ``rows`` and their scene variations (None without). The whole
-        start motion runs on the main solver, the other sub-envs standing still (per-cloth steps;
-        then the start state is already in place: None), else on a batch solver (:meth:`_motion`)."""
+    def _start(self, rows: np.ndarray, options: dict) -> ClothState | None:
+        """Start states of sub-envs ``rows``, in the scenes they draw (applied). The whole start
+        motion runs on the main solver, the other sub-envs standing still (per-cloth steps; then
+        the start state is already in place: None), else on a batch solver (:meth:`_motion`)."""
         idx, offset, noise = self._draws(rows, options)
+        if idx is not None:
+            self._scenes.apply(self.variations, rows, idx, self.solver)
         noisy = task.start_noisy(self.cfg, self.model, noise, self._settled(idx), rows.size)
         if not self.solver.per_cloth_steps:
-            return self._motion(idx, noisy, offset, task.OFFSET_STEPS), idx
-        if idx is not None:
-            self.solver.set_params(rows, self.variations.cloth_params(idx))
+            return self._motion(idx, noisy, offset, task.OFFSET_STEPS)
         self._write(rows, noisy)
         steps = np.zeros(self.num_envs, dtype=np.int64)
         steps[rows] = task.OFFSET_STEPS
         velocity = np.zeros((self.num_envs, 3))
         velocity[rows] = task.offset_velocity(offset, self.cfg)
         wind = None
-        if self._winds is not None:  # the start motion's wind: the scene's mean
+        if self._scenes.wind is not None:  # the start motion's wind: the scene's mean
             wind = np.repeat(np.asarray(self.scene.wind.force_density, dtype=np.float64)[None], self.num_envs, 0)
         self.solver.step(self.state, control=Control(handle_velocity=velocity, wind=wind), steps=steps)
-        return None, idx
+        return None
 
     def _write(self, rows: np.ndarray, start: ClothState) -> None:
         for name in ("x", "v", "alive", "t"):
             getattr(self.state, name)[rows] = getattr(start, name)
 
-    def _restart(self, rows: np.ndarray, start: ClothState, idx: np.ndarray | None = None,
-                 params: bool = True) -> None:
-        """Sub-envs ``rows`` begin a new episode from ``start`` (None: from their current state),
-        in scene variations ``idx`` (``params=False``: the solver already has their material)."""
-        if idx is not None:
-            var = self.variations
-            self._variation[rows] = idx
-            if params:
-                self.solver.set_params(rows, var.cloth_params(idx))
-            if self._targets is not None:
-                self._targets[rows] = var.target[idx]
-            self._spheres[rows, :3] = var.sphere_center[idx]
-            self._spheres[rows, 3] = var.sphere_radius[idx]
-            if var.space.wind is not None:
-                self._winds[rows] = var.wind[idx]
+    def _restart(self, rows: np.ndarray, start: ClothState | None) -> None:
+        """Sub-envs ``rows`` begin a new episode from ``start`` (None: from their current state)."""
         if start is None:
             self.state.t[rows] = 0.0
         else:
             self._write(rows, start)
-        self._steps[rows] = 0
-        self._torn_total[rows] = 0
-        self._gust[rows] = 0.0
-        self._plan_index[rows] = 0
-        self._plan_ref[rows] = self.state.x[rows, self.model.handle]
+        self._ep.restart(rows, self.state.x[rows, self.model.handle])
 
     def observe(self):
         """The observation of every sub-env's current state (one call; what ``step`` returns)."""
         st = self.state  # every sub-env in one call (one render call for images), each with its own sphere
-        return self._observer.observe(st.x, st.v, st.alive, self._spheres, self._steps, self._variation,
-                                      self._targets)
+        sc = self._scenes
+        return self._observer.observe(st.x, st.v, st.alive, sc.sphere, self._ep.steps, sc.variation, sc.target)
 
     def evaluate(self, torn: np.ndarray, prev_distance: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """The task's metrics and reward terms of every sub-env's current state (``torn``: springs
         torn by the step, ``prev_distance``: the objective's potential before it; ``step`` calls it)."""
-        self._centers[...] = self._spheres[:, :3]
-        self._radii[...] = self._spheres[:, 3]
-        out = self._metric_fn(self.state.x, self.state.alive, torn, self._torn_total, self._targets,
+        sc = self._scenes
+        self._centers[...] = sc.sphere[:, :3]
+        self._radii[...] = sc.sphere[:, 3]
+        out = self._metric_fn(self.state.x, self.state.alive, torn, self._ep.torn_total, sc.target,
                               prev_distance, self._centers, self._radii, self.state.v, self._free)
         return {k: np.array(v) for k, v in out.items()}
 
@@ -440,10 +410,10 @@ class ClothDragVectorEnv(VectorEnv):
         """SyncVectorEnv's layout: one array per key (zeros outside ``rows``) and a ``_key`` mask."""
         b = self.num_envs
         values = {k: v for k, v in metrics.items() if k != "reward"}
-        values.update(torn=torn, torn_total=self._torn_total, instability=instability,
-                      substeps=np.full(b, self.solver.substeps), step=self._steps)
+        values.update(torn=torn, torn_total=self._ep.torn_total, instability=instability,
+                      substeps=np.full(b, self.solver.substeps), step=self._ep.steps)
         if self.variations is not None:
-            values["variation"] = self._variation
+            values["variation"] = self._scenes.variation
         info = {}
         if rows.size == b:  # every sub-env (each step): plain copies
             mask = np.ones(b, dtype=bool)

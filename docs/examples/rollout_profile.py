@@ -60,7 +60,7 @@ def main() -> None:
     native = venv.venv.venv.venv  # VecNormalize → VecMonitor → ClothDragSB3VecEnv → ClothDragVectorEnv
     # the physics-only loop: a twin of the env's solver, in the env's current scenes and state
     twin = build.env_solver(native.cfg, native.scene, native.variations, batch=n)
-    twin.set_params(np.arange(n), native.variations.cloth_params(native._variation))
+    twin.set_params(np.arange(n), native.variations.cloth_params(native._scenes.variation))
     state = twin.make_state()
     state.assign(native.state)
     vel = np.zeros((n, 3))

@@ -15,8 +15,7 @@ from cloth_env.envs.cloth_drag import ClothDragEnv
 from cloth_env.envs.options import EnvOptions, split_kwargs
 from cloth_env.envs.task import TaskConfig
 from cloth_env.envs.vector import ClothDragVectorEnv
-from cloth_env.sim import Scene, Solver, stable_substeps
-from tests.bad_input import (INF, NAN, Bad, T, V, _choice, _count, _expand, _flag, _ids, _init_fields, _model,
+from tests.bad_input import (INF, NAN, Bad, T, V, _choice, _count, _expand, _flag, _ids, _init_fields,
                              _non_negative, _params, _positive, _vec3, assert_raises_naming, check_table)
 
 SMALL = dict(rows=6, cols=6, max_force=4.5)  # 36 particles: the target drape is cheap
@@ -132,14 +131,9 @@ def test_task_config_unknown_keyword():
 
 def test_dt_that_needs_more_substeps_than_allowed():
     """A control step too long for 10^7 stable substeps is a bad ``dt`` (not a bad ``substeps``,
-    which the caller did not give): the message names dt and its largest allowed value."""
-    for fn, kw in ((ClothDragEnv, {**SMALL, "dt": 1e12}), (Solver, {"scene": Scene(_model()), "dt": 1e12}),
-                   (stable_substeps, {"scene": Scene(_model()), "dt": 1e12})):
-        assert_raises_naming(V, "dt must be a real number in (0, ", fn, **kw)
-    # just below the limit: allowed, at most 10^7 substeps
-    sol = Solver(Scene(_model()), dt=0.05)
-    dt_max = 10_000_000 * sol.safety * sol.h_max
-    assert 9_990_000 <= stable_substeps(Scene(_model()), 0.999 * dt_max) <= 10_000_000
+    which the caller did not give): the message names dt and its largest allowed value (the
+    simulator's own case: tests/sim/test_bad_input.py)."""
+    assert_raises_naming(V, "dt must be a real number in (0, ", ClothDragEnv, **{**SMALL, "dt": 1e12})
 
 
 @pytest.mark.parametrize("name", ["start_offset", "start_velocity_noise"])
@@ -150,20 +144,6 @@ def test_negative_zero_is_zero(name):
     assert math.copysign(1.0, getattr(cfg, name)) == 1.0 and cfg == TaskConfig(**{name: 0.0})
     obs = [ClothDragEnv(**SMALL, observe_velocities=True, **{name: z}).reset(seed=0)[0] for z in (-0.0, 0.0)]
     np.testing.assert_array_equal(obs[0], obs[1])
-
-
-def test_non_negative_changes_only_negative_zero():
-    """``check.non_negative`` (every ">= 0" argument) turns -0.0 into +0.0 and keeps every other
-    value's bits."""
-    from cloth_env.sim import _validate as check
-
-    for value in (-0.0, np.float64(-0.0), np.float32(-0.0)):
-        got = check.non_negative("a", value)
-        assert got == 0.0 and math.copysign(1.0, got) == 1.0
-    for value in (0.0, 5e-324, 1e-300, 0.02, 3, np.float32(0.1), np.int64(7), 1.7976931348623157e308):
-        got = check.non_negative("a", value)
-        assert type(got) is float and np.float64(got).tobytes() == np.float64(value).tobytes()
-    assert check.non_negative("a", INF, allow_inf=True) == INF and check.non_negative("a", None, none=True) is None
 
 
 # -- ClothDragEnv: render_mode and every field of EnvOptions (the other keywords are TaskConfig's) ---

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import cloth_env  # noqa: F401
-from cloth_env.envs import ClothDragEnv, task
+from cloth_env.envs import ClothDragEnv, objectives, task
 from cloth_env.sim import StepInfo
 
 # max_force is per spring: 6 × 6 springs are 3× longer than 16 × 16 ones, so the same tension
@@ -230,7 +230,7 @@ def test_log_reward_pays_each_halving_of_the_distance_the_same():
         assert r == info["reward_drape"] + info["reward_tear"]
         assert info["reward_drape"] == pytest.approx(np.log(0.05 / (d + 1e-3)), rel=1e-12)
         assert info["drape_score"] == pytest.approx(np.exp(-d / 0.05), rel=1e-12)
-    terms = task.reward_terms(np.array([0.039, 0.019, 0.009]), np.zeros(3), env.unwrapped.cfg)
+    terms = objectives.reward_terms(np.array([0.039, 0.019, 0.009]), np.zeros(3), env.unwrapped.cfg)
     np.testing.assert_allclose(np.diff(terms["reward_drape"]), np.log(2.0), rtol=1e-12)
 
 

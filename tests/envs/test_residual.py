@@ -57,7 +57,7 @@ def test_zero_residual_replays_the_closed_loop_plan():
         a, index = task.scripted_action(u.state.x[h], index, wps, cfg.scripted_speed, cfg)
         o1, o2 = res.step(np.zeros(3, np.float32))[0], plain.step(a)[0]
         np.testing.assert_allclose(o1, o2, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(res.unwrapped._plan_ref, u.state.x[h], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.unwrapped._ep.plan_ref, u.state.x[h], rtol=0, atol=1e-9)
 
 
 def test_residual_after_plan_ignores_actions_until_the_last_waypoint():
@@ -72,7 +72,7 @@ def test_residual_after_plan_ignores_actions_until_the_last_waypoint():
     done_at = None
     for t in range(90):
         a = rng.uniform(-1, 1, 3).astype(np.float32)
-        done = int(res.unwrapped._plan_index) == k
+        done = int(res.unwrapped._ep.plan_index) == k
         s1, s2 = gated.step(a), res.step(a if done else np.zeros(3, np.float32))
         for j in range(4):
             np.testing.assert_array_equal(s1[j], s2[j], err_msg=f"item {j} at step {t}")
@@ -95,7 +95,7 @@ def test_residual_after_plan_native_vector_env_equals_sync_vector_env():
         r1, r2 = native.step(a), sync.step(a)
         for j in range(4):
             np.testing.assert_array_equal(r1[j], r2[j], err_msg=f"item {j} at step {t}")
-        moved |= bool((native.unwrapped._plan_index == 3).any())
+        moved |= bool((native.unwrapped._ep.plan_index == 3).any())
     assert moved
 
 

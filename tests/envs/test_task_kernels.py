@@ -11,7 +11,7 @@ import pytest
 from tests import naive
 from cloth_env._versions import V1_SCENE
 from cloth_env.envs import _task_kernels as kernels
-from cloth_env.envs import observation, task
+from cloth_env.envs import objectives, observation, task
 
 SMALL = dict(rows=6, cols=6, max_force=4.5, reference_steps=40)
 
@@ -40,7 +40,7 @@ def test_metrics_equal_numpy_bit_for_bit(scene):
     x = _states(cfg, 48, rng)
     alive = (rng.uniform(size=(48, m.n_springs)) > 0.05).astype(np.float64)
     ref = task.reference_drape(cfg)
-    dirs = task.cap_directions()
+    dirs = objectives.cap_directions()
     margin = 0.75 * cfg.size / (cfg.cols - 1)
     centers = np.asarray(cfg.sphere_center) + rng.uniform(-0.02, 0.02, (48, 3))
     radii = cfg.sphere_radius + rng.uniform(-0.01, 0.01, 48)
@@ -81,7 +81,7 @@ def test_broadcast_shapes_as_numpy():
     alive = np.ones(m.n_springs)
     _exact(task.max_strain(x, alive, m.springs, m.rest_length),
            naive.task_max_strain(x, alive, m.springs, m.rest_length))
-    dirs = task.cap_directions()
+    dirs = objectives.cap_directions()
     c = np.asarray(cfg.sphere_center) + rng.uniform(-0.02, 0.02, (4, 3))
     _exact(task.sphere_coverage(x, c, 0.1, 0.05, dirs), naive.task_sphere_coverage(x, c, 0.1, 0.05, dirs))
     _exact(task.sphere_coverage(x[0, 0], c, np.full(4, 0.1), 0.05, dirs),
@@ -96,7 +96,7 @@ def test_nan_states_propagate_as_numpy():
     x[2, :, :] = np.inf
     alive = np.ones((4, m.n_springs))
     ref = task.reference_drape(cfg)
-    dirs = task.cap_directions()
+    dirs = objectives.cap_directions()
     _exact(task.mean_distance(x, ref), naive.task_mean_distance(x, ref))
     with np.errstate(invalid="ignore"):
         _exact(task.max_strain(x, alive, m.springs, m.rest_length),
@@ -108,7 +108,7 @@ def test_nan_states_propagate_as_numpy():
 def test_coverage_on_the_cell_boundary_is_flagged_and_decided_by_numpy():
     # A particle exactly cell_deg away from a cap direction: the dot product equals the threshold
     # up to rounding, which BLAS (FMA) and the kernel may round differently.
-    dirs = task.cap_directions()
+    dirs = objectives.cap_directions()
     cos_cell = math.cos(math.radians(12.0))
     k = 7
     axis = np.cross(dirs[k], [0.0, 0.0, 1.0])
@@ -138,7 +138,7 @@ def test_evaluate_equals_numpy_and_single_equals_batch(scene):
     torn_step, torn_total = rng.integers(0, 3, b), rng.integers(0, 200, b)
     prev = np.where(rng.uniform(size=b) < 0.2, np.nan, rng.uniform(0, 0.2, b))
     args = (x, alive, torn_step, torn_total, cfg, task.reference_drape(cfg), m.springs, m.rest_length,
-            handle, task.cap_directions(), prev)
+            handle, objectives.cap_directions(), prev)
     spheres = (np.asarray(cfg.sphere_center) + rng.uniform(-0.02, 0.02, (b, 3)),
                cfg.sphere_radius + rng.uniform(-0.01, 0.01, b))
     for extra in ((), spheres):
@@ -147,7 +147,7 @@ def test_evaluate_equals_numpy_and_single_equals_batch(scene):
         for key in old:
             _exact(new[key], old[key], key)
         assert new["destroyed"][3] and new["coverage"].max() > 0.3
-    fast = task.BatchMetrics(cfg, m.springs, m.rest_length, handle, task.cap_directions())
+    fast = task.BatchMetrics(cfg, m.springs, m.rest_length, handle, objectives.cap_directions())
     new = fast(x, alive, torn_step, torn_total, np.repeat(task.reference_drape(cfg)[None], b, 0), prev,
                *spheres)
     old = task.evaluate(*args, *spheres)
@@ -155,10 +155,10 @@ def test_evaluate_equals_numpy_and_single_equals_batch(scene):
         _exact(new[key], old[key], key)
     for i in (0, 3, 17):  # the single env's call: no batch axis
         one = task.evaluate(x[i], alive[i], torn_step[i], torn_total[i], cfg, task.reference_drape(cfg),
-                            m.springs, m.rest_length, handle, task.cap_directions(), prev[i],
+                            m.springs, m.rest_length, handle, objectives.cap_directions(), prev[i],
                             spheres[0][i], spheres[1][i])
         ref = naive.task_evaluate(x[i], alive[i], torn_step[i], torn_total[i], cfg, task.reference_drape(cfg),
-                                  m.springs, m.rest_length, handle, task.cap_directions(), prev[i],
+                                  m.springs, m.rest_length, handle, objectives.cap_directions(), prev[i],
                                   spheres[0][i], spheres[1][i])
         for key in ref:
             assert np.asarray(one[key]).item() == np.asarray(ref[key]).item(), key
@@ -178,7 +178,7 @@ def test_bad_shapes_raise_instead_of_reading_out_of_bounds():
         task.sphere_coverage(x, cfg.sphere_center, 0.1, 0.01, np.zeros((4, 2)))
     with pytest.raises(ValueError, match="handle_mask"):
         task.evaluate(x, np.ones((2, m.n_springs)), 0, 0, cfg, x[0], m.springs, m.rest_length,
-                      np.ones(3, bool), task.cap_directions())
+                      np.ones(3, bool), objectives.cap_directions())
 
 
 @pytest.mark.parametrize("lead", [(), (5,)], ids=["single", "batch"])

@@ -11,7 +11,7 @@ import pytest
 
 import cloth_env  # noqa: F401
 from cloth_env._versions import V2_KWARGS
-from cloth_env.envs import task, variations
+from cloth_env.envs import objectives, task, variations
 from cloth_env.envs.task import TaskConfig
 from tests import naive
 
@@ -74,7 +74,7 @@ def test_cover_metrics_match_numpy_reference():
 def test_cap_cover_rewards_lying_on_the_sphere_over_a_tent():
     """A sheet of particles on the cap scores 1; the same sheet 3 cm off it like a tent, e^-2.5."""
     c, r = np.asarray(CFG.sphere_center), CFG.sphere_radius
-    dirs = task.cap_directions(400, CFG.cover_cap_deg)
+    dirs = objectives.cap_directions(400, CFG.cover_cap_deg)
     margin = 0.75 * CFG.size / (CFG.cols - 1)
     on = c + r * dirs
     tent = c + (r + 0.03) * dirs
@@ -132,6 +132,35 @@ def test_v2_native_vector_env_equals_sync(tmp_path, monkeypatch):
         for k in (0, 1, 2, 3):
             np.testing.assert_array_equal(r1[k], r2[k])
         np.testing.assert_array_equal(r1[4]["drape_score"], r2[4]["drape_score"])
+
+
+def test_v2_observation_layout_is_the_ids_with_or_without_variations(tmp_path, monkeypatch):
+    """v2 observes the sphere in every scene (773 numbers: positions, sphere, time), so a
+    normaliser (SB3's VecNormalize) saved on the training scenes loads and runs on a custom scene;
+    v0 and v1 still observe it only with variations."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    monkeypatch.setenv("CLOTH_ENV_CACHE", str(tmp_path))
+    train = VecNormalize(DummyVecEnv([lambda: gym.make("ClothDrag-v2", variations="train", num_variations=4)]))
+    train.reset()
+    for _ in range(3):
+        train.step(np.zeros((1, 3), np.float32))
+    train.save(tmp_path / "vecnormalize.pkl")
+    center = (0.14, 0.23, 0.11)
+    custom = VecNormalize.load(tmp_path / "vecnormalize.pkl",
+                               DummyVecEnv([lambda: gym.make("ClothDrag-v2", sphere_center=center)]))
+    custom.training = False
+    obs = custom.reset()
+    assert obs.shape == (1, 773) and custom.observation_space.shape == train.observation_space.shape
+    n3 = 3 * 16 * 16
+    np.testing.assert_allclose(custom.get_original_obs()[0, n3:n3 + 4], [*center, 0.12], atol=1e-6)
+    obs, reward, done, _ = custom.step(np.zeros((1, 3), np.float32))
+    assert np.isfinite(obs).all() and np.isfinite(reward).all()
+    # an explicit observe_sphere=False still drops it; v0 and v1 keep their layouts
+    assert gym.make("ClothDrag-v2", observe_sphere=False).observation_space.shape == (769,)
+    assert gym.make("ClothDrag-v1").observation_space.shape == (769,)
+    assert gym.make("ClothDrag-v0").observation_space.shape == (768,)
 
 
 @pytest.mark.parametrize("kwargs, name", [

@@ -5,12 +5,13 @@ a wrong type or an out-of-range value, raises an error that names it (the rules:
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
 
 from cloth_env.sim import (Box, Capsule, ClothModel, ClothState, Control, Plane, Scene, Solver, Sphere,
-                           SpringFamily, Tearing, Wind, build_grid_cloth, diagnostics)
+                           SpringFamily, Tearing, Wind, build_grid_cloth, diagnostics, stable_substeps)
 from cloth_env.sim.model import _ell
 from tests.bad_input import (INF, NAN, Bad, T, V, _choice, _count, _expand, _flag, _ids, _init_fields, _model,
                              _non_negative, _params, _positive, _vec3, assert_raises_naming, check_table)
@@ -262,3 +263,29 @@ def test_sim_accepts_numpy_scalars():
     for fn in DIAGNOSTICS:
         fn(state) if fn is diagnostics.alive_springs else fn(model, state)
     diagnostics.total_energy(model, state, gravity=np.float32([0, 0, -9.81]))
+
+
+def test_dt_that_needs_more_substeps_than_allowed():
+    """A control step too long for 10^7 stable substeps is a bad ``dt`` (not a bad ``substeps``,
+    which the caller did not give): the message names dt and its largest allowed value."""
+    for fn, kw in ((Solver, {"scene": Scene(_model()), "dt": 1e12}),
+                   (stable_substeps, {"scene": Scene(_model()), "dt": 1e12})):
+        assert_raises_naming(V, "dt must be a real number in (0, ", fn, **kw)
+    # just below the limit: allowed, at most 10^7 substeps
+    sol = Solver(Scene(_model()), dt=0.05)
+    dt_max = 10_000_000 * sol.safety * sol.h_max
+    assert 9_990_000 <= stable_substeps(Scene(_model()), 0.999 * dt_max) <= 10_000_000
+
+
+def test_non_negative_changes_only_negative_zero():
+    """``check.non_negative`` (every ">= 0" argument) turns -0.0 into +0.0 and keeps every other
+    value's bits."""
+    from cloth_env.sim import _validate as check
+
+    for value in (-0.0, np.float64(-0.0), np.float32(-0.0)):
+        got = check.non_negative("a", value)
+        assert got == 0.0 and math.copysign(1.0, got) == 1.0
+    for value in (0.0, 5e-324, 1e-300, 0.02, 3, np.float32(0.1), np.int64(7), 1.7976931348623157e308):
+        got = check.non_negative("a", value)
+        assert type(got) is float and np.float64(got).tobytes() == np.float64(value).tobytes()
+    assert check.non_negative("a", INF, allow_inf=True) == INF and check.non_negative("a", None, none=True) is None
