@@ -61,7 +61,7 @@ class ScriptedPolicy:
         """Plan for the env's current scene (call after ``env.reset``: a variation moves the sphere)."""
         import dataclasses
 
-        self.cfg = dataclasses.replace(self.env.task_config, **self.plan)
+        self.cfg = dataclasses.replace(self.env.scene_config, **self.plan)
         self.waypoints = task.scripted_waypoints(self.cfg)
         self.index = np.zeros((), dtype=np.int64)
 

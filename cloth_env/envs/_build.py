@@ -60,6 +60,11 @@ def env_solver(cfg: TaskConfig, scene, var: Variations | None, batch: int | None
     return task.make_solver(cfg, scene, batch=batch, params=var.cloth_params(rows), substeps=var.substeps)
 
 
+def scene_config(cfg: TaskConfig, var: Variations | None, i: int) -> TaskConfig:
+    """Scene ``i`` of the variations ``var`` as a TaskConfig, or ``cfg`` itself without variations."""
+    return cfg if var is None else var.config(i)
+
+
 def first_target(cfg: TaskConfig, options: EnvOptions, var: Variations | None) -> np.ndarray | None:
     """The target drape (N, 3) before the first reset: variation 0's, the given ``target``, or
     the scripted plan's (simulated once per configuration); None if the objective needs none ("cover")."""

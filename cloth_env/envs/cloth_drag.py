@@ -137,7 +137,8 @@ class ClothDragEnv(gym.Env):
     is a ``ValueError`` that lists the allowed ones), and every value is checked before any
     variation set is loaded or any cloth simulated:
 
-    * the task, :class:`~cloth_env.envs.task.TaskConfig` (``env.cfg``): grid ``rows``/``cols``,
+    * the task, :class:`~cloth_env.envs.task.TaskConfig` (``env.cfg``, the configured task; with
+      variations the current scene's is ``env.scene_config``): grid ``rows``/``cols``,
       ``size``, ``mass``, ``pin_height``, spring ``stiffness``/``damping`` per family,
       ``sphere_center``, ``sphere_radius``, ``friction``, tearing ``max_force``, ``drag``,
       ``wind``/``gust_std``/``gust_tau``, ``dt``, ``substeps``, ``integrator``,
@@ -347,7 +348,7 @@ class ClothDragEnv(gym.Env):
         return obs, float(metrics["reward"]), terminated, False, self._info(metrics, torn, False)
 
     def render(self):
-        return self._renderer.draw(self.state.x, self.state.alive, self.task_config, self.spec)
+        return self._renderer.draw(self.state.x, self.state.alive, self.scene_config, self.spec)
 
     def close(self):
         if hasattr(self, "_renderer"):  # absent when __init__ rejected its arguments
@@ -424,10 +425,11 @@ class ClothDragEnv(gym.Env):
         return self._scenes.target
 
     @property
-    def task_config(self) -> TaskConfig:
+    def scene_config(self) -> TaskConfig:
         """The current scene as a TaskConfig: the variation's (sphere, material, pin height) or
-        ``cfg``. The scripted controller plans from it."""
-        return self.cfg if self.variations is None else self.variations.config(int(self._scenes.variation))
+        ``cfg`` (the configured task, which the variations vary around). The scripted controller
+        plans from it."""
+        return build.scene_config(self.cfg, self.variations, int(self._scenes.variation))
 
     def _set_variation(self, rng: np.random.Generator, options: dict) -> dict:
         """Pick this reset's scene (``options["variation"]`` or a draw from ``rng``); returns the

@@ -272,8 +272,14 @@ class ClothDragVectorEnv(VectorEnv):
     def render_env(self, index: int):
         """The frame of sub-env ``index``, in its own scene (as the single env draws it)."""
         i = check.integer("index", index, 0, self.num_envs - 1)
-        scene_cfg = self.cfg if self.variations is None else self.variations.config(int(self._scenes.variation[i]))
-        return self._renderer.draw(self.state.x[i], self.state.alive[i], scene_cfg, getattr(self, "spec", None))
+        return self._renderer.draw(self.state.x[i], self.state.alive[i], self.scene_config(i),
+                                   getattr(self, "spec", None))
+
+    def scene_config(self, index: int) -> TaskConfig:
+        """Sub-env ``index``'s current scene as a TaskConfig (``cfg`` without variations), as the
+        single env's ``scene_config``."""
+        i = check.integer("index", index, 0, self.num_envs - 1)
+        return build.scene_config(self.cfg, self.variations, int(self._scenes.variation[i]))
 
     def close_extras(self, **kwargs: Any) -> None:
         if hasattr(self, "_renderer"):  # absent when __init__ rejected its arguments

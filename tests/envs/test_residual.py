@@ -24,7 +24,7 @@ def test_residual_equals_plan_plus_scaled_action():
     res, plain = _pair()
     u = plain.unwrapped
     cfg, h = u.cfg, u.model.handle
-    wps = task.scripted_waypoints(u.task_config)
+    wps = task.scripted_waypoints(u.scene_config)
     rng = np.random.default_rng(0)
     finished = []
     for residuals in (np.zeros((60, 3)), rng.uniform(-1.5, 1.5, (60, 3)).astype(np.float32)):
@@ -49,7 +49,7 @@ def test_zero_residual_replays_the_closed_loop_plan():
     res, plain = _pair()
     u = plain.unwrapped
     cfg, h = u.cfg, u.model.handle
-    wps = task.scripted_waypoints(u.task_config)
+    wps = task.scripted_waypoints(u.scene_config)
     res.reset(seed=4)
     plain.reset(seed=4)
     index = np.zeros((), np.int64)
@@ -115,7 +115,7 @@ def test_variation_scenes_use_their_own_plan(variations_cache, monkeypatch):
     u = env.unwrapped
     for i in (0, 2):
         env.reset(seed=i, options={"variation": i})
-        np.testing.assert_array_equal(u._plans[u.variation], task.scripted_waypoints(u.task_config))
+        np.testing.assert_array_equal(u._plans[u.variation], task.scripted_waypoints(u.scene_config))
     assert not np.array_equal(u._plans[0], u._plans[2])
 
 

@@ -87,7 +87,7 @@ def test_progress_reward_telescopes_to_final_minus_start_score():
     env = gym.make("ClothDrag-v2")
     _, info0 = env.reset(seed=3)
     u = env.unwrapped
-    wps = task.scripted_waypoints(u.task_config)
+    wps = task.scripted_waypoints(u.scene_config)
     idx = np.zeros((), np.int64)
     total = 0.0
     for _ in range(150):
