@@ -3,8 +3,8 @@
 :class:`~cloth_env.envs.cloth_drag.ClothDragEnv` keeps one cloth (arrays without a batch axis,
 ``rows=...``), :class:`~cloth_env.envs.vector.ClothDragVectorEnv` ``num_envs`` cloths (a leading
 axis (B,), ``rows`` an index array), and both call these functions for the per-episode counters,
-the scene a variation sets, the control a step applies, its termination and what an unstable step
-reports, in the manner of Brax's pure step over a batched state. Each env keeps what differs: the
+the scene a variation sets, the control a step applies, its termination, what an unstable step
+reports and the infos, in the manner of Brax's pure step over a batched state. Each env keeps what differs: the
 single env's solver is unbatched (its arithmetic is v0's and v1's, bit for bit), its random
 numbers come from ``env.np_random``, its infos are Python scalars; the vector env draws from one
 generator per sub-env, autoresets and lays its infos out like ``SyncVectorEnv``.
@@ -23,6 +23,10 @@ from .task import TaskConfig
 
 # What an unstable step reports next to the last finite metrics: no reward, no success.
 UNSTABLE = {"reward_drape": 0.0, "reward_tear": 0.0, "is_success": False, "reward": 0.0}
+# Info keys the envs add to the task metrics (:func:`infos`), with the vector env's dtypes (Python
+# int/bool in the single env).
+EXTRA_INFO = {"torn": np.int64, "torn_total": np.int64, "instability": np.bool_, "substeps": np.int64,
+              "step": np.int64, "variation": np.int64}
 
 
 @dataclass
@@ -122,3 +126,13 @@ def ends(metrics: dict, steps, options: EnvOptions):
 def prev_potential(cfg: TaskConfig, metrics: dict):
     """The objective's potential in ``metrics`` (a step's progress reward needs it before the step)."""
     return metrics[objectives.of(cfg).potential_key]
+
+
+def infos(metrics: dict, torn, instability, substeps, ep: Episodes, scenes: Scenes, variations: bool) -> dict:
+    """A step's info values: the task's metrics (not the reward) and :data:`EXTRA_INFO`'s keys
+    (``variation`` only with ``variations``), shaped like ``ep``'s counters."""
+    info = {k: v for k, v in metrics.items() if k != "reward"}
+    info.update(torn=torn, torn_total=ep.torn_total, instability=instability, substeps=substeps, step=ep.steps)
+    if variations:
+        info["variation"] = scenes.variation
+    return info

@@ -483,9 +483,9 @@ class ClothDragEnv(gym.Env):
         return {k: np.asarray(v).item() for k, v in out.items()}
 
     def _info(self, metrics: dict, torn: int, instability: bool) -> dict:
-        info = {k: v for k, v in metrics.items() if k != "reward"}
-        info.update(torn=torn, torn_total=int(self._ep.torn_total), instability=instability,
-                    substeps=self.solver.substeps, step=int(self._ep.steps))
-        if self.variations is not None:
-            info["variation"] = int(self._scenes.variation)
+        info = _step.infos(metrics, torn, instability, self.solver.substeps, self._ep, self._scenes,
+                           self.variations is not None)
+        for k in ("torn_total", "step", "variation"):  # Python ints, as the metrics are Python scalars
+            if k in info:
+                info[k] = int(info[k])
         return info

@@ -44,11 +44,6 @@ from .options import EnvOptions, checked_pair, split_kwargs
 from .task import TaskConfig
 from .variations import draw
 
-# Info keys the env adds to the task metrics, with their dtypes (Python int/bool in the single env).
-_EXTRA_INFO = {"torn": np.int64, "torn_total": np.int64, "instability": np.bool_, "substeps": np.int64,
-               "step": np.int64, "variation": np.int64}
-
-
 def assign_rows(dst, src, rows) -> None:
     """``dst[rows] = src[rows]`` for an array or a dict of arrays (``image_state``)."""
     if isinstance(dst, dict):
@@ -275,6 +270,12 @@ class ClothDragVectorEnv(VectorEnv):
         return self._renderer.draw(self.state.x[i], self.state.alive[i], self.scene_config(i),
                                    getattr(self, "spec", None))
 
+    @property
+    def variation(self) -> np.ndarray | None:
+        """Each sub-env's scene index in the variation set, (num_envs,) (None without variations),
+        as the single env's ``variation``; a copy."""
+        return None if self.variations is None else self._scenes.variation.copy()
+
     def scene_config(self, index: int) -> TaskConfig:
         """Sub-env ``index``'s current scene as a TaskConfig (``cfg`` without variations), as the
         single env's ``scene_config``."""
@@ -415,21 +416,18 @@ class ClothDragVectorEnv(VectorEnv):
     def _info(self, metrics: dict, torn: np.ndarray, instability: np.ndarray, rows: np.ndarray) -> dict:
         """SyncVectorEnv's layout: one array per key (zeros outside ``rows``) and a ``_key`` mask."""
         b = self.num_envs
-        values = {k: v for k, v in metrics.items() if k != "reward"}
-        values.update(torn=torn, torn_total=self._ep.torn_total, instability=instability,
-                      substeps=np.full(b, self.solver.substeps), step=self._ep.steps)
-        if self.variations is not None:
-            values["variation"] = self._scenes.variation
+        values = _step.infos(metrics, torn, instability, np.full(b, self.solver.substeps), self._ep, self._scenes,
+                             self.variations is not None)
         info = {}
         if rows.size == b:  # every sub-env (each step): plain copies
             mask = np.ones(b, dtype=bool)
             for k, v in values.items():
-                info[k], info[f"_{k}"] = np.array(v, dtype=_EXTRA_INFO.get(k, np.asarray(v).dtype)), mask.copy()
+                info[k], info[f"_{k}"] = np.array(v, dtype=_step.EXTRA_INFO.get(k, np.asarray(v).dtype)), mask.copy()
             return info
         mask = np.zeros(b, dtype=bool)
         mask[rows] = True
         for k, v in values.items():
-            arr = np.zeros(b, dtype=_EXTRA_INFO.get(k, np.asarray(v).dtype))
+            arr = np.zeros(b, dtype=_step.EXTRA_INFO.get(k, np.asarray(v).dtype))
             arr[rows] = np.asarray(v)[rows]
             info[k], info[f"_{k}"] = arr, mask.copy()
         return info
