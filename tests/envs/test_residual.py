@@ -24,7 +24,7 @@ def test_residual_equals_plan_plus_scaled_action():
     res, plain = _pair()
     u = plain.unwrapped
     cfg, h = u.cfg, u.model.handle
-    wps = task.scripted_waypoints(u.task_config)
+    wps = task.scripted_waypoints(u.scene_config)
     rng = np.random.default_rng(0)
     finished = []
     for residuals in (np.zeros((60, 3)), rng.uniform(-1.5, 1.5, (60, 3)).astype(np.float32)):
@@ -49,7 +49,7 @@ def test_zero_residual_replays_the_closed_loop_plan():
     res, plain = _pair()
     u = plain.unwrapped
     cfg, h = u.cfg, u.model.handle
-    wps = task.scripted_waypoints(u.task_config)
+    wps = task.scripted_waypoints(u.scene_config)
     res.reset(seed=4)
     plain.reset(seed=4)
     index = np.zeros((), np.int64)
@@ -57,7 +57,7 @@ def test_zero_residual_replays_the_closed_loop_plan():
         a, index = task.scripted_action(u.state.x[h], index, wps, cfg.scripted_speed, cfg)
         o1, o2 = res.step(np.zeros(3, np.float32))[0], plain.step(a)[0]
         np.testing.assert_allclose(o1, o2, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(res.unwrapped._plan_ref, u.state.x[h], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.unwrapped._ep.plan_ref, u.state.x[h], rtol=0, atol=1e-9)
 
 
 def test_residual_after_plan_ignores_actions_until_the_last_waypoint():
@@ -72,7 +72,7 @@ def test_residual_after_plan_ignores_actions_until_the_last_waypoint():
     done_at = None
     for t in range(90):
         a = rng.uniform(-1, 1, 3).astype(np.float32)
-        done = int(res.unwrapped._plan_index) == k
+        done = int(res.unwrapped._ep.plan_index) == k
         s1, s2 = gated.step(a), res.step(a if done else np.zeros(3, np.float32))
         for j in range(4):
             np.testing.assert_array_equal(s1[j], s2[j], err_msg=f"item {j} at step {t}")
@@ -95,7 +95,7 @@ def test_residual_after_plan_native_vector_env_equals_sync_vector_env():
         r1, r2 = native.step(a), sync.step(a)
         for j in range(4):
             np.testing.assert_array_equal(r1[j], r2[j], err_msg=f"item {j} at step {t}")
-        moved |= bool((native.unwrapped._plan_index == 3).any())
+        moved |= bool((native.unwrapped._ep.plan_index == 3).any())
     assert moved
 
 
@@ -115,7 +115,7 @@ def test_variation_scenes_use_their_own_plan(variations_cache, monkeypatch):
     u = env.unwrapped
     for i in (0, 2):
         env.reset(seed=i, options={"variation": i})
-        np.testing.assert_array_equal(u._plans[u.variation], task.scripted_waypoints(u.task_config))
+        np.testing.assert_array_equal(u._plans[u.variation], task.scripted_waypoints(u.scene_config))
     assert not np.array_equal(u._plans[0], u._plans[2])
 
 
