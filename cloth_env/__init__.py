@@ -6,7 +6,7 @@ this module first, so subprocess workers find the id without an explicit import.
 
 from gymnasium.envs.registration import register, registry
 
-__version__ = "0.2.1"
+__version__ = "0.3.0"
 
 from ._versions import MAX_EPISODE_STEPS, NEWEST_ID, V1_KWARGS, V2_KWARGS  # NEWEST_ID: every script's default id
 

@@ -214,7 +214,7 @@ class ClothDragEnv(gym.Env):
     the same hemisphere.
 
     ## Version History
-    * v2 (after 0.2.1): the sphere is observed with or without variations (``observe_sphere=True``
+    * v2 (0.3.0): the sphere is observed with or without variations (``observe_sphere=True``
       in the registration: 773 numbers), so a policy trained on the training scenes runs on any
       v2 scene; before, a scene without variations observed 769.
     * v2: a drape score computed from the scene's geometry (``objective="cover"``, above), so

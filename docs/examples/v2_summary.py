@@ -10,8 +10,8 @@ is then left out). PPO runs are grouped by the recipe their run directory record
 next to the file); a ``clone/heldout.json`` (a teacher run's behaviour clone) is its own group,
 "BC alone". Prints
 
-1. the leaderboard: each method's mean final drape score (PPO: mean ± std over the seeds' means;
-   the others: mean ± 95 % CI over scenes), the paired difference from the plan (per scene, PPO's
+1. the leaderboard: each method's mean final drape score (PPO: mean ± std over the seeds' means,
+   or with one seed, like the others, mean ± 95 % CI over scenes), the paired difference from the plan (per scene, PPO's
    mean over seeds minus the plan's; 95 % bootstrap interval, 10 000 resamples of the scenes,
    seed 0), the torn episodes, and for PPO the share of the plan→planner gap it closes;
 2. the Spearman rank correlation of the mean return and the mean final score over the methods
@@ -117,12 +117,12 @@ def main(argv: list[str]) -> None:
               f"{int((planner['torn'][:n] > 0).sum())} in {n} | 100 % |")
     else:
         print(f"| CEM planner (true simulator; its recorded mean, docs/results/planner_v2.md) | **{cem_mean:.3f}** | "
-              f"— | 0 in {n} | 100 % |")
+              f"— | — | 100 % |")
     for name, keys in groups.items():
         ppo = np.array([aligned(runs[k], "drape_score") for k in keys])  # (seeds, scenes)
         torn = sum(int(aligned(runs[k], "torn_total").astype(bool).sum()) for k in keys)
         means = ppo.mean(1)
-        spread = f" ± {means.std():.3f}" if len(keys) > 1 else ""
+        spread = f" ± {means.std():.3f}" if len(keys) > 1 else f" ± {ci(ppo[0]):.3f}"  # seeds' std, or 95 % CI
         what = f"{len(keys)} seeds ({' / '.join(f'{m:.3f}' for m in means)})" if len(keys) > 1 else "1 seed"
         print(f"| {name}, {what} | **{means.mean():.3f}**{spread} | {paired(ppo.mean(0))} | {torn} in {ppo.size} | "
               f"{(means.mean() - plan_s.mean()) / gap:.0%} |")
