@@ -35,6 +35,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from tqdm.auto import tqdm
 
 from agents import common
+from agents.teacher import fit_policy
 
 # The id whose teacher file exists (docs/examples/end_offset_learnable.py builds v1 envs only), not a
 # version rule: the default of --env.
@@ -158,24 +159,9 @@ def main(argv: list[str] | None = None) -> Path:
     ret = discounted_returns(venv.normalize_reward(rew), eps, gamma)
     y_a, y_v = torch.as_tensor(act, dtype=torch.float32), torch.as_tensor(ret, dtype=torch.float32)
     model = PPO(script["policy"], venv, seed=args.seed, device="cpu", **ppo_kwargs)
-    pol = model.policy
-    params = [p for name, p in pol.named_parameters() if name != "log_std"]
-    opt = torch.optim.Adam(params, lr=args.lr)
-    losses = []
     t1 = time.perf_counter()
-    for _ in tqdm(range(args.epochs), unit="epoch", desc="bc: fit", disable=args.no_progress_bar):
-        perm = torch.randperm(len(x))
-        tot_a = tot_v = 0.0
-        for b in perm.split(args.batch_size):
-            latent_pi, latent_vf = pol.mlp_extractor(pol.extract_features(x[b]))
-            loss_a = ((pol.action_net(latent_pi) - y_a[b]) ** 2).mean()
-            loss_v = ((pol.value_net(latent_vf).squeeze(-1) - y_v[b]) ** 2).mean()
-            opt.zero_grad()
-            (loss_a + loss_v).backward()
-            opt.step()
-            tot_a += loss_a.item() * len(b)
-            tot_v += loss_v.item() * len(b)
-        losses.append((tot_a / len(x), tot_v / len(x)))
+    losses = fit_policy(model.policy, x, y_a, y_v, args.epochs, args.batch_size, args.lr,
+                        progress=not args.no_progress_bar)
     t_fit = time.perf_counter() - t1
     model.save(run / common.MODEL_FILE)
     venv.save(str(run / common.VECNORM_FILE))

@@ -38,6 +38,8 @@ import cloth_env  # noqa: F401  (registers the ids)
 from cloth_env.bench.report import Run, add_md_argument
 from cloth_env.sim import _validate as check
 
+from agents.teacher import reset_each
+
 KINDS = ("white", "gsde0", "gsde4", "gsde16", "pink", "red", "lowpass0.9", "lowpass0.98")
 
 
@@ -120,17 +122,6 @@ def _grid_place(model, spring: int, rows: int, cols: int) -> str:
         if p != h and np.abs(rc - [p // cols, p % cols]).max() <= 2:
             return "pin"
     return "elsewhere"
-
-
-def reset_each(venv, seeds, scenes) -> np.ndarray:
-    """Sub-env ``i`` from ``reset(seed=seeds[i])`` in training scene ``scenes[i]``; the observations."""
-    b = len(seeds)
-    obs = None
-    for i in range(b):
-        mask = np.arange(b) == i
-        obs, _ = venv.reset(seed=[int(seeds[i]) if m else None for m in mask],
-                            options={"reset_mask": mask, "variation": int(scenes[i])})
-    return obs
 
 
 def play(venv, seeds, scenes, horizon: int, noise) -> dict:
