@@ -18,6 +18,7 @@ sequence is replayed open loop, so its spread is what an open-loop plan costs).
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -27,6 +28,7 @@ from agents import common
 from agents.planner import run_batch, sequence_controller, waypoint_controller
 from cloth_env.bench.report import Run, add_md_argument
 from cloth_env.envs import task
+from cloth_env.sim import _validate as check
 
 
 def make(env_id: str, n: int, split: str, **physics):
@@ -55,8 +57,12 @@ def main(argv=None) -> None:
     p.add_argument("--planner", default=None, help="the .npz of agents.planner --out (its action sequences)")
     add_md_argument(p)
     args = p.parse_args(argv)
+    n = check.integer("--scenes", args.scenes, 1, 500)
+    check.integer("--starts", args.starts, 1, 1000)
+    if args.planner and not Path(args.planner).is_file():
+        raise ValueError(f"--planner {args.planner!r}: no such file; make it with python -m agents.planner "
+                         f"--variations {args.variations} --seed0 {args.seed0} --episodes {n} --out {args.planner}")
     run = Run("agents.robustness", argv).tee()
-    n = args.scenes
     plan_actions = None
     if args.planner:
         with np.load(args.planner) as f:
