@@ -1,8 +1,8 @@
-"""No function over 100 lines in agents/ and cloth_env/bench/ (issue 45): counted with ``ast``, from a
+"""No function over 100 lines in agents/ and cloth_env/ (issue 45): counted with ``ast``, from a
 function's ``def`` line to its last line, docstring and nested functions included.
 
 ``python tests/test_function_length.py [DIR ...] [--max N]`` lists the long ones of any directory
-(e.g. ``cloth_env/envs cloth_env/sim``, not yet held to the limit)."""
+(e.g. ``tests``, not held to the limit)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-CHECKED = ("agents", "cloth_env/bench")
+CHECKED = ("agents", "cloth_env")
 MAX_LINES = 100
 
 
