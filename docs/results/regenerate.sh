@@ -108,5 +108,5 @@ run nb_train   python docs/render_notebooks.py training
 run noise_probe_v2 env NUMBA_NUM_THREADS=1 python -m agents.noise_probe --scenes 32 --md $R/noise_probe_v2.md
 run teacher_tolerance_v2 env NUMBA_NUM_THREADS=1 python -m agents.teacher tolerance --md $R/teacher_tolerance_v2.md
 run dataset_v2 python -m agents.dataset build --planner runs/planner_train/train_00[0-7].npz --workers 1 --overwrite --md $R/dataset_v2.md
-run v2_summary python docs/examples/v2_summary.py runs/ppo_v2b_s0/heldout.json runs/ppo_v2t_s0/heldout.json runs/ppo_v2t_s0/clone/heldout.json --planner-mean 0.669 --md $R/v2_summary.md
-run learning_curve_v2 python -m agents.plot_curves runs/ppo_v2b_s0 runs/ppo_v2t_s0 --label " on 20 validation scenes" --title "ClothDrag-v2: validation drape score against env-steps" --out docs/learning_curve_v2.png
+run v2_summary python docs/examples/v2_summary.py runs/ppo_v2b_s0/heldout.json runs/ppo_v2scratch2_s0/heldout.json runs/ppo_v2t_s0/heldout.json runs/ppo_v2t_s0/clone/heldout.json --planner-mean 0.669 --md $R/v2_summary.md
+run learning_curve_v2 python -m agents.plot_curves runs/ppo_v2b_s0 runs/ppo_v2scratch2_s0 runs/ppo_v2t_s0 --label " on 20 validation scenes" --title "ClothDrag-v2: validation drape score against env-steps" --out docs/learning_curve_v2.png
